@@ -1,0 +1,60 @@
+"""The mixer: a wrench (T, τx, τy, τz) → four rotor speeds, the inverse of eqs (2), (5).
+
+    Ω1,3² = T/4b ± τx/2bl − τz/4d,    Ω2,4² = T/4b ∓ τy/2bl + τz/4d
+
+Squared speeds are clipped to [Ω_min², Ω_max²]; the wrench the clipped speeds really produce is
+reported back so that controllers can stop integrating (anti-windup) and logs show what was flown.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from flightmath.airframe import Airframe
+
+
+class MixerOutput(NamedTuple):
+    omegas_radps: tuple[float, float, float, float]
+    saturated: bool
+    achieved: tuple[float, float, float, float]  # (T, τx, τy, τz) the clipped speeds produce
+    rotor_gyro_radps: float  # W_G = Ω2 + Ω4 − Ω1 − Ω3
+
+
+class Mixer:
+    __slots__ = ("airframe", "_k_t", "_k_xy", "_k_z", "_lo2", "_hi2", "_b", "_bl", "_d")
+
+    def __init__(self, airframe: Airframe):
+        a = airframe
+        self.airframe = a
+        self._k_t = 1.0 / (4.0 * a.thrust_coeff)
+        self._k_xy = 1.0 / (2.0 * a.thrust_coeff * a.arm_m)
+        self._k_z = 1.0 / (4.0 * a.drag_coeff)
+        self._lo2, self._hi2 = a.omega_min_radps**2, a.omega_max_radps**2
+        self._b, self._bl, self._d = a.thrust_coeff, a.thrust_coeff * a.arm_m, a.drag_coeff
+
+    def squared_speeds(self, thrust_n: float, tau_x: float, tau_y: float, tau_z: float):
+        """Unclipped Ω_i² (may be negative or above Ω_max² when the wrench is not feasible)."""
+        t, x, y, z = thrust_n * self._k_t, tau_x * self._k_xy, tau_y * self._k_xy, tau_z * self._k_z
+        return (t + x - z, t - y + z, t - x - z, t + y + z)
+
+    def mix(self, thrust_n: float, tau_x: float, tau_y: float, tau_z: float) -> MixerOutput:
+        lo, hi = self._lo2, self._hi2
+        sq = self.squared_speeds(thrust_n, tau_x, tau_y, tau_z)
+        clipped = tuple(lo if s < lo else hi if s > hi else s for s in sq)
+        saturated = clipped != sq
+        s1, s2, s3, s4 = clipped
+        o1, o2, o3, o4 = math.sqrt(s1), math.sqrt(s2), math.sqrt(s3), math.sqrt(s4)
+        if saturated:
+            achieved = (self._b * (s1 + s2 + s3 + s4), self._bl * (s1 - s3), self._bl * (s4 - s2),
+                        self._d * (s2 + s4 - s1 - s3))
+        else:
+            achieved = (thrust_n, tau_x, tau_y, tau_z)
+        return MixerOutput((o1, o2, o3, o4), saturated, achieved, o2 + o4 - o1 - o3)
+
+    def rotor_gyro(self, thrust_n: float, tau_x: float, tau_y: float, tau_z: float) -> float:
+        """W_G of the speeds that would produce this wrench (negative Ω² read as 0): for the `paper`
+        config, which applies the wrench directly but still needs rotor speeds for eqs (13)–(14)."""
+        s1, s2, s3, s4 = self.squared_speeds(thrust_n, tau_x, tau_y, tau_z)
+        r = math.sqrt
+        return r(max(s2, 0.0)) + r(max(s4, 0.0)) - r(max(s1, 0.0)) - r(max(s3, 0.0))

@@ -1,0 +1,113 @@
+"""Exogenous disturbances as functions of time, one profile per channel.
+
+Channels, as the model adds them (CONTROL.md): thrust d_T [m/s², eq 12], tau_x, tau_y, tau_z
+[rad/s², eqs 13–15] (matched), phi, theta [rad/s, eqs 16–17] (unmatched, through the kinematics).
+Profiles: none, sine (the paper's sin(3t)), constant, step, and seeded random gusts (a sum of sines
+with random frequencies and phases — smooth, bounded and exactly repeatable for a seed).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flightmath.ops import SCALAR, Ops
+
+CHANNELS = ("thrust", "tau_x", "tau_y", "tau_z", "phi", "theta")
+KINDS = ("none", "sine", "constant", "step", "gusts")
+
+
+@dataclass(frozen=True, slots=True)
+class ChannelProfile:
+    """One channel's disturbance. Amplitude and phase may be arrays for a batch of vehicles."""
+
+    kind: str = "none"
+    amplitude: float = 1.0
+    omega_radps: float = 3.0
+    phase_rad: float = 0.0
+    start_s: float = 0.0  # for `step`
+    seed: int = 0  # for `gusts`
+    components: int = 6  # for `gusts`
+    band_radps: tuple[float, float] = (0.5, 6.0)  # for `gusts`
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"unknown disturbance kind {self.kind!r}; choose one of {', '.join(KINDS)}")
+
+
+@dataclass(frozen=True, slots=True)
+class DisturbanceProfile:
+    """A profile per channel; channels not named are off."""
+
+    channels: dict[str, ChannelProfile] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in self.channels:
+            if name not in CHANNELS:
+                raise ValueError(f"unknown disturbance channel {name!r}; channels are {', '.join(CHANNELS)}")
+
+    def active(self) -> dict[str, ChannelProfile]:
+        return {k: v for k, v in self.channels.items() if v.kind != "none"}
+
+    def function(self, ops: Ops = SCALAR):
+        """Returns d(t) → (d_T, d_τx, d_τy, d_τz, d_φ, d_θ) in the model's order."""
+        terms = {name: _channel_fn(p, ops) for name, p in self.active().items()}
+        if not terms:
+            zero = (0.0,) * 6
+            return lambda t: zero
+        fns = tuple(terms.get(name) for name in CHANNELS)
+
+        def at(t: float):
+            return tuple(0.0 if f is None else f(t) for f in fns)
+
+        return at
+
+
+def _channel_fn(p: ChannelProfile, ops: Ops):
+    a, w, ph = p.amplitude, p.omega_radps, p.phase_rad
+    sin = ops.sin
+    if p.kind == "sine":
+        return lambda t: a * sin(w * t + ph)
+    if p.kind == "constant":
+        return lambda t: a
+    if p.kind == "step":
+        t0 = p.start_s
+        return lambda t: a if t >= t0 else 0.0 * a
+    if p.kind == "gusts":
+        rng = np.random.default_rng(p.seed)
+        lo, hi = p.band_radps
+        freqs = rng.uniform(lo, hi, p.components).tolist()
+        phases = rng.uniform(0.0, 2.0 * math.pi, p.components).tolist()
+        # Equal shares of the amplitude keep the sum within ±amplitude at every instant.
+        share = a / p.components
+        pairs = tuple(zip(freqs, phases))
+        return lambda t: share * sum(sin(f * t + q) for f, q in pairs)
+    raise AssertionError(p.kind)
+
+
+def paper_profile(channels=("tau_x", "tau_y", "tau_z", "phi", "theta"), amplitude=1.0, omega=3.0,
+                  phase=0.0) -> DisturbanceProfile:
+    """The paper's d(t) = sin(3t) on the given channels (§IV, S2 and S3)."""
+    return DisturbanceProfile({c: ChannelProfile("sine", amplitude, omega, phase) for c in channels})
+
+
+NAMED_PROFILES = {
+    "none": lambda: DisturbanceProfile(),
+    # S2: matched on the torques, unmatched on φ̇, θ̇ (the paper's text for S2 and S3).
+    "paper": lambda: paper_profile(),
+    # Everything the model can take, the thrust channel included.
+    "paper-all": lambda: paper_profile(CHANNELS),
+    "gusts": None,  # built in named_profile: it depends on the seed
+}
+
+
+def named_profile(name: str, seed: int = 0) -> DisturbanceProfile:
+    """A profile by name; `gusts` draws its random components from `seed`."""
+    if name not in NAMED_PROFILES:
+        raise ValueError(f"unknown disturbance profile {name!r}; choose one of {', '.join(NAMED_PROFILES)}")
+    if name == "gusts":
+        return DisturbanceProfile({c: ChannelProfile("gusts", 0.5, seed=seed * 16 + i)
+                                   for i, c in enumerate(CHANNELS)})
+    return NAMED_PROFILES[name]()
