@@ -46,8 +46,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from flightmath.ops import ARRAY, SCALAR, Ops
 from flightcore.types import Reference
+from flightmath.ops import ARRAY, SCALAR, Ops
 
 __all__ = [
     "TRAJECTORIES",
@@ -269,7 +269,7 @@ class Step(_Trajectory):
         """`at` for an array of times."""
         t = np.asarray(t, dtype=float)
         after = t >= self.t_step
-        return Reference(*(np.where(after, e, b) for b, e in zip(self._before, self._after)))
+        return Reference(*(np.where(after, e, b) for b, e in zip(self._before, self._after, strict=True)))
 
 
 # --- periodic curves -------------------------------------------------------------------------------------

@@ -1,12 +1,14 @@
 """The position outer loop: x, y tracking through the attitude (CONTROL.md "Position").
 
-    a_x = ẍ_ref + kd·(ẋ_ref − ẋ) + kp·(x_ref − x)   (same for y),   a_z = g + z̈_d
+    a_x = ẍ_ref + kd·(ẋ_ref − ẋ) + kp·(x_ref − x)   (same for y),   a_z = g + z̈_ref
     φ_ref = asin((a_x·sψ − a_y·cψ)/|a|),   θ_ref = atan2(a_x·cψ + a_y·sψ, a_z)
 
-(from eqs 7–9: the thrust axis is the third column of the body→world rotation). z̈_d is the altitude
-law's desired acceleration, so the tilt matches the thrust the altitude loop will ask for; a_z is
-floored at 0.2 g so a hard braking command cannot flip the attitude reference, and the horizontal
-acceleration is limited to the tilt limit.
+(from eqs 7–9: the thrust axis is the third column of the body→world rotation). a_z assumes the
+altitude loop tracks its reference. We tried the altitude law's own desired acceleration z̈_d
+instead, which is exact on the sliding manifold, but NTSMC's z̈_d = z̈_ref − c1·(q/p)·sig(ė)^(1/3)
+switches sign from tick to tick once ė ≈ 0 (the infinite slope of the 1/3 power), and the tilt reference
+chattered with it until the run diverged. a_z is floored at 0.2 g and the horizontal acceleration is
+limited to min(a_z, g)·tan(tilt_max).
 
 The attitude laws need φ̇_ref, φ̈_ref, θ̇_ref, θ̈_ref. They come from a second-order linear command
 filter (critically damped by default, ωn = 40 rad/s): r̈ = ωn²(u − r) − 2ζωn·ṙ. Its three outputs are
@@ -59,14 +61,15 @@ class PositionLoop:
         self.roll_filter = CommandFilter(gains.filter_omega_radps, gains.filter_zeta)
         self.pitch_filter = CommandFilter(gains.filter_omega_radps, gains.filter_zeta)
 
-    def update(self, s: VehicleState, ref: Reference, acc_z_d, dt: float):
+    def update(self, s: VehicleState, ref: Reference, dt: float):
         """→ ((φ_ref, φ̇_ref, φ̈_ref), (θ_ref, θ̇_ref, θ̈_ref)) for the attitude laws."""
         o = self.ops
         ax = ref.ax_mps2 + self.kd * (ref.vx_mps - s.vx_mps) + self.kp * (ref.x_m - s.x_m)
         ay = ref.ay_mps2 + self.kd * (ref.vy_mps - s.vy_mps) + self.kp * (ref.y_m - s.y_m)
-        az = o.maximum(self.g + acc_z_d, 0.2 * self.g)
+        az = o.maximum(self.g + ref.az_mps2, 0.2 * self.g)
         ah = o.sqrt(ax * ax + ay * ay)
-        scale = o.minimum(1.0, az * self.tan_tilt / o.maximum(ah, 1e-9))
+        # Horizontal demand within the tilt limit, and never above what level flight allows (g·tan).
+        scale = o.minimum(1.0, o.minimum(az, self.g) * self.tan_tilt / o.maximum(ah, 1e-9))
         ax, ay = ax * scale, ay * scale
         sp, cp = o.sin(ref.yaw_rad), o.cos(ref.yaw_rad)
         norm = o.sqrt(ax * ax + ay * ay + az * az)

@@ -54,9 +54,8 @@ class SlidingModeController:
     def update(self, s: VehicleState, ref: Reference, dt: float, saturated=False) -> Wrench:
         o = self.ops
         sin, cos = o.sin, o.cos
-        # Altitude first: its desired acceleration sets the tilt the position loop asks for.
         acc_z, sig_z, sw_z = self.z_law.update(s.z_m - ref.z_m, s.vz_mps - ref.vz_mps, ref.az_mps2, dt, saturated)
-        (phr, dphr, ddphr), (thr, dthr, ddthr) = self.position.update(s, ref, acc_z, dt)
+        (phr, dphr, ddphr), (thr, dthr, ddthr) = self.position.update(s, ref, dt)
 
         phi, theta = s.roll_rad, s.pitch_rad
         p, q, r = s.p_radps, s.q_radps, s.r_radps
