@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 from flightmath.airframe import Airframe
 
 
@@ -50,6 +52,19 @@ class Mixer:
                         self._d * (s2 + s4 - s1 - s3))
         else:
             achieved = (thrust_n, tau_x, tau_y, tau_z)
+        return MixerOutput((o1, o2, o3, o4), saturated, achieved, o2 + o4 - o1 - o3)
+
+    def mix_batch(self, thrust_n, tau_x, tau_y, tau_z) -> MixerOutput:
+        """`mix` for a batch: arrays in, arrays out; `saturated` is a per-vehicle boolean array."""
+        sq = self.squared_speeds(thrust_n, tau_x, tau_y, tau_z)
+        clipped = tuple(np.clip(s, self._lo2, self._hi2) for s in sq)
+        saturated = np.zeros(np.shape(sq[0]), dtype=bool)
+        for s, c in zip(sq, clipped):
+            saturated |= s != c
+        s1, s2, s3, s4 = clipped
+        o1, o2, o3, o4 = np.sqrt(s1), np.sqrt(s2), np.sqrt(s3), np.sqrt(s4)
+        achieved = (self._b * (s1 + s2 + s3 + s4), self._bl * (s1 - s3), self._bl * (s4 - s2),
+                    self._d * (s2 + s4 - s1 - s3))
         return MixerOutput((o1, o2, o3, o4), saturated, achieved, o2 + o4 - o1 - o3)
 
     def rotor_gyro(self, thrust_n: float, tau_x: float, tau_y: float, tau_z: float) -> float:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from flightmath.airframe import Airframe
 
 
@@ -41,4 +43,10 @@ class RotorBank:
         self.speeds_radps = tuple(
             o + al * ((lo if c < lo else hi if c > hi else c) - o) for o, c in zip(self.speeds_radps, cmd)
         )
+        return self.speeds_radps
+
+    def step_batch(self, cmd):
+        """`step` for a batch: each command is an array with one entry per vehicle."""
+        lo, hi, al = self._lo, self._hi, self._alpha
+        self.speeds_radps = tuple(o + al * (np.clip(c, lo, hi) - o) for o, c in zip(self.speeds_radps, cmd))
         return self.speeds_radps

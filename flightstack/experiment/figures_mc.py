@@ -1,0 +1,43 @@
+"""Box plots of the Monte-Carlo metric distributions, one panel per metric, one box per controller."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+PANELS = (
+    ("channels", "x", "rmse", "RMSE x [m]"),
+    ("channels", "y", "rmse", "RMSE y [m]"),
+    ("channels", "z", "rmse", "RMSE z [m]"),
+    ("channels", "y", "max_abs", "max |e_y| [m]"),
+    ("channels", "z", "settling_s", "settling z [s]"),
+    ("inputs", "thrust", "tv_per_s", "TV thrust [N/s]"),
+    ("inputs", "tau_x", "tv_per_s", "TV τx [N·m/s]"),
+    ("inputs", "thrust", "hf_share", "HF share thrust"),
+)
+
+
+def write_boxplots(path: Path, done: list[dict], metrics: dict) -> Path:
+    fig = Figure(figsize=(14, 7), dpi=110)
+    FigureCanvasAgg(fig)
+    names = [d["controller"] for d in done]
+    for i, (group, ch, key, label) in enumerate(PANELS):
+        ax = fig.add_subplot(2, 4, i + 1)
+        data, labels = [], []
+        for d in done:
+            vals = [r[group][ch][key] for r in d["runs"]
+                    if not r["diverged"] and group in r and r[group][ch][key] is not None]
+            data.append(vals if vals else [float("nan")])
+            n_div = sum(r["diverged"] for r in d["runs"])
+            labels.append(d["controller"] + (f"\n({n_div} div.)" if n_div else ""))
+        ax.boxplot(data, showfliers=True)
+        ax.set_xticks(range(1, len(names) + 1), labels, fontsize=8)
+        ax.set_title(label, fontsize=10)
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"Monte-Carlo on {metrics['base_scenario']} [{metrics['config']}]: {metrics['runs']} runs, "
+                 f"mass/inertia ±20 %, disturbance amplitude ×[0.5, 1.5], random phase", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
