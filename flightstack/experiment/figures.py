@@ -57,12 +57,14 @@ def envelope(t: np.ndarray, y: np.ndarray, buckets: int = BUCKETS) -> tuple[np.n
 
 
 def bands(t: np.ndarray, y: np.ndarray, buckets: int = BUCKETS):
-    """Per-bucket (time, min, max, mean) of a signal: its chattering band and its average."""
-    n = len(t)
-    k = max(1, n // buckets)
-    m = (n // k) * k
-    yb, tb = y[:m].reshape(-1, k), t[:m].reshape(-1, k)
-    return tb[:, 0], yb.min(axis=1), yb.max(axis=1), yb.mean(axis=1)
+    """Per-bucket (start time, min, max, mean) of a signal: its chattering band and its average."""
+    if not len(t):
+        return t, y, y, y
+    k = max(1, len(t) // buckets)
+    starts = np.arange(0, len(t), k)  # the last bucket may be partial: the run's very end is kept
+    sums = np.add.reduceat(y, starts)
+    counts = np.diff(np.append(starts, len(t)))
+    return t[starts], np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts), sums / counts
 
 
 def _zorders(signals: list[np.ndarray]) -> list[float]:
@@ -186,9 +188,9 @@ def _with_zoom(out: Path, name: str, title: str, results: list[RunResult], rows)
             c, t = colour(r.controller), r.col("t")
             tb, lo, hi, mean = bands(t, y)
             axes[i, 0].fill_between(tb, lo, hi, color=c, alpha=0.3, lw=0, zorder=z_full)
-            axes[i, 0].plot(tb, mean, color=c, lw=1.0, zorder=z_full + 0.05)
+            axes[i, 0].plot(tb, mean, color=c, lw=1.0, zorder=z_full + 1)  # every mean above every band
             if r.diverged and len(t):
-                axes[i, 0].plot(t[-1], y[-1], "x", color=c, ms=8, mew=2, zorder=z_full + 0.05)
+                axes[i, 0].plot(t[-1], y[-1], "x", color=c, ms=8, mew=2, zorder=z_full + 1)
             axes[i, 1].plot(t[-len(yz):] if len(yz) else yz, yz, color=c, lw=0.8, alpha=0.85,
                             drawstyle="steps-post", zorder=z_zoom)
         _style(axes[i, 0], ylabel, i == len(rows) - 1)
