@@ -27,9 +27,9 @@ from flightstack.experiment.plant import plant_config
 from flightstack.experiment.runner import RunSpec, simulate
 from flightstack.experiment.scenarios import scenario
 
-Z_SLOPES = (1.0, 2.0, 4.0, 8.0)
-ATT_SLOPES = (5.0, 10.0, 20.0, 40.0)
-ST_K1_SCALE = (0.05, 0.1, 0.3)  # super-twisting k1 as a fraction of c2 (units N/√m, N·m/√rad)
+Z_SLOPES = (0.5, 1.0, 2.0, 4.0, 8.0)
+ATT_SLOPES = (2.5, 5.0, 10.0, 20.0, 40.0, 80.0)
+ST_K1_SCALE = (0.05, 0.1, 0.3, 0.6)  # super-twisting k1 as a fraction of c2 (units N/√m, N·m/√rad)
 
 
 def gains_for(config: str, controller: str, z: float, att: float, k1s: float | None):

@@ -18,25 +18,27 @@ from flightcore.controllers.gains import (
 )
 
 # The paper's §IV NTSMC gains. The baselines get the same switching amplitude (k = c2; for the
-# super-twisting law k2 = c2 and k1 by the grid), so no controller wins by a larger actuator budget;
-# their surface slopes λ come from the grid search on S2.
+# super-twisting law k2 = c2 and k1 = 0.6·c2 by the grid), so no controller wins by a larger actuator
+# budget; their surface slopes λ (z, attitude) come from the grid search on S2; yaw keeps λ = 4.
 PAPER = GainSet(
     name="paper",
     ntsmc=NtsmcGains(c1=(80.0, 10.0, 10.0, 60.0), c2=(225.0, 20.0, 20.0, 1.0), p=5, q=3),
-    fosmc=LinearSmcGains(lam=(4.0, 10.0, 10.0, 4.0), k=(225.0, 20.0, 20.0, 1.0)),
-    sosmc=SuperTwistingGains(lam=(4.0, 10.0, 10.0, 4.0), k1=(20.0, 2.0, 2.0, 0.1), k2=(225.0, 20.0, 20.0, 1.0)),
+    fosmc=LinearSmcGains(lam=(2.0, 40.0, 40.0, 4.0), k=(225.0, 20.0, 20.0, 1.0)),
+    sosmc=SuperTwistingGains(lam=(2.0, 40.0, 40.0, 4.0), k1=(135.0, 12.0, 12.0, 0.6), k2=(225.0, 20.0, 20.0, 1.0)),
     hga=HgaGains(epsilon=(0.05, 0.02, 0.02, 0.02), gain=1.0, time_constant_s=0.02),
     position=PositionGains(),
     px4pid=Px4PidGains(),
 )
 
-# Switching amplitudes sized to the rotors: at hover each rotor has ≈ 0.73 N·m of roll/pitch torque
-# and ≈ 0.15 N·m of yaw torque in reserve, and ≈ 13.6 N of thrust above hover.
+# Switching amplitudes sized to the rotors: at hover the rotors have ≈ 0.73 N·m of roll/pitch torque
+# and ≈ 0.15 N·m of yaw torque in reserve, and ≈ 13.6 N of thrust above hover; c2 takes a fraction of
+# that so the equivalent control keeps room. Every controller's slopes (NTSMC's c1 too) come from the
+# same grid search on S2 as the paper config's baselines; yaw keeps its hand-chosen slope (5).
 REALISTIC = GainSet(
     name="realistic",
-    ntsmc=NtsmcGains(c1=(2.0, 10.0, 10.0, 5.0), c2=(2.0, 0.1, 0.1, 0.02), p=5, q=3),
-    fosmc=LinearSmcGains(lam=(2.0, 10.0, 10.0, 5.0), k=(2.0, 0.1, 0.1, 0.02)),
-    sosmc=SuperTwistingGains(lam=(2.0, 10.0, 10.0, 5.0), k1=(0.5, 0.03, 0.03, 0.005), k2=(2.0, 0.1, 0.1, 0.02)),
+    ntsmc=NtsmcGains(c1=(1.0, 10.0, 10.0, 5.0), c2=(2.0, 0.1, 0.1, 0.02), p=5, q=3),
+    fosmc=LinearSmcGains(lam=(0.5, 10.0, 10.0, 5.0), k=(2.0, 0.1, 0.1, 0.02)),
+    sosmc=SuperTwistingGains(lam=(2.0, 5.0, 5.0, 5.0), k1=(1.2, 0.06, 0.06, 0.012), k2=(2.0, 0.1, 0.1, 0.02)),
     hga=HgaGains(epsilon=(0.05, 0.02, 0.02, 0.02), gain=1.0, time_constant_s=0.02),
     position=PositionGains(),
     px4pid=Px4PidGains(),

@@ -1,7 +1,8 @@
 """The paper's §IV figures (Figs 2–7) for one scenario's runs, as PNGs.
 
-Uses `matplotlib.figure.Figure` with the Agg canvas directly: no pyplot, no global state, safe to
-call from several threads. Full-time plots of 1 kHz data are min/max-decimated per bucket (the
+Uses `matplotlib.figure.Figure` with the Agg canvas directly: no pyplot and no global figure state,
+so calls are independent (matplotlib itself promises no thread safety, but separate figures per
+thread are the pattern it supports). Full-time plots of 1 kHz data are min/max-decimated per bucket (the
 envelope, and so any chattering band, is kept); zoom columns show raw samples.
 """
 
