@@ -42,10 +42,12 @@ class Mixer:
 
     def mix(self, thrust_n: float, tau_x: float, tau_y: float, tau_z: float) -> MixerOutput:
         lo, hi = self._lo2, self._hi2
-        sq = self.squared_speeds(thrust_n, tau_x, tau_y, tau_z)
-        clipped = tuple(lo if s < lo else hi if s > hi else s for s in sq)
-        saturated = clipped != sq
-        s1, s2, s3, s4 = clipped
+        q1, q2, q3, q4 = self.squared_speeds(thrust_n, tau_x, tau_y, tau_z)
+        s1 = lo if q1 < lo else hi if q1 > hi else q1
+        s2 = lo if q2 < lo else hi if q2 > hi else q2
+        s3 = lo if q3 < lo else hi if q3 > hi else q3
+        s4 = lo if q4 < lo else hi if q4 > hi else q4
+        saturated = s1 != q1 or s2 != q2 or s3 != q3 or s4 != q4
         o1, o2, o3, o4 = math.sqrt(s1), math.sqrt(s2), math.sqrt(s3), math.sqrt(s4)
         if saturated:
             achieved = (self._b * (s1 + s2 + s3 + s4), self._bl * (s1 - s3), self._bl * (s4 - s2),

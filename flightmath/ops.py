@@ -27,6 +27,7 @@ class Ops:
     sqrt: Callable
     exp: Callable
     sign: Callable  # sign(0) == 0
+    copysign: Callable
     minimum: Callable
     maximum: Callable
     where: Callable
@@ -55,6 +56,7 @@ SCALAR = Ops(
     sqrt=math.sqrt,
     exp=math.exp,
     sign=_sign,
+    copysign=math.copysign,
     minimum=min,
     maximum=max,
     where=_where,
@@ -71,6 +73,7 @@ ARRAY = Ops(
     sqrt=np.sqrt,
     exp=np.exp,
     sign=np.sign,
+    copysign=np.copysign,
     minimum=np.minimum,
     maximum=np.maximum,
     where=np.where,

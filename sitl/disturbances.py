@@ -52,17 +52,44 @@ class DisturbanceProfile:
         return {k: v for k, v in self.channels.items() if v.kind != "none"}
 
     def function(self, ops: Ops = SCALAR):
-        """Returns d(t) → (d_T, d_τx, d_τy, d_τz, d_φ, d_θ) in the model's order."""
-        terms = {name: _channel_fn(p, ops) for name, p in self.active().items()}
-        if not terms:
+        """Returns d(t) → (d_T, d_τx, d_τy, d_τz, d_φ, d_θ) in the model's order.
+
+        RK4 calls it three times a tick, so it is assembled once into straight-line code: identical
+        channel profiles are evaluated once, and channels that are off cost nothing.
+        """
+        active = self.active()
+        if not active:
             zero = (0.0,) * 6
             return lambda t: zero
-        fns = tuple(terms.get(name) for name in CHANNELS)
+        terms: list = []  # distinct callables
+        keys: list = []
+        slots = []
+        for name in CHANNELS:
+            p = active.get(name)
+            if p is None:
+                slots.append("0.0")
+                continue
+            key = _dedupe_key(p)
+            if key is None or key not in keys:
+                keys.append(key)
+                terms.append(_channel_fn(p, ops))
+                index = len(terms) - 1
+            else:
+                index = keys.index(key)
+            slots.append(f"v{index}")
+        body = "".join(f"    v{i} = f{i}(t)\n" for i in range(len(terms)))
+        src = f"def at(t):\n{body}    return ({', '.join(slots)},)\n"
+        namespace = {f"f{i}": f for i, f in enumerate(terms)}
+        exec(src, namespace)  # noqa: S102 - code built above from fixed templates only
+        return namespace["at"]
 
-        def at(t: float):
-            return tuple(0.0 if f is None else f(t) for f in fns)
 
-        return at
+def _dedupe_key(p: ChannelProfile):
+    """Profiles with equal scalar parameters give equal signals; array parameters are never merged."""
+    values = (p.kind, p.amplitude, p.omega_radps, p.phase_rad, p.start_s, p.seed, p.components, p.band_radps)
+    if any(isinstance(v, np.ndarray) for v in values):
+        return None
+    return values
 
 
 def _channel_fn(p: ChannelProfile, ops: Ops):

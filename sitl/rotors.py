@@ -40,9 +40,14 @@ class RotorBank:
 
     def step(self, cmd: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
         lo, hi, al = self._lo, self._hi, self._alpha
-        self.speeds_radps = tuple(
-            o + al * ((lo if c < lo else hi if c > hi else c) - o) for o, c in zip(self.speeds_radps, cmd)
-        )
+        c1, c2, c3, c4 = cmd
+        o1, o2, o3, o4 = self.speeds_radps
+        # Unrolled clamp-and-lag: this runs every tick of the realistic config.
+        c1 = lo if c1 < lo else hi if c1 > hi else c1
+        c2 = lo if c2 < lo else hi if c2 > hi else c2
+        c3 = lo if c3 < lo else hi if c3 > hi else c3
+        c4 = lo if c4 < lo else hi if c4 > hi else c4
+        self.speeds_radps = (o1 + al * (c1 - o1), o2 + al * (c2 - o2), o3 + al * (c3 - o3), o4 + al * (c4 - o4))
         return self.speeds_radps
 
     def step_batch(self, cmd):

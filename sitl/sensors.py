@@ -75,8 +75,13 @@ class StateNoise:
         self._block = _Block(rng, 12)
 
     def apply(self, measured: tuple) -> tuple:
+        # Unrolled: a generator over zip() costs three times as much, every tick.
         n = self._block.next()
-        return tuple(m + k * e for m, k, e in zip(measured, self._scale, n))
+        p, v, a, r = self._scale[0], self._scale[3], self._scale[6], self._scale[9]
+        m = measured
+        return (m[0] + p * n[0], m[1] + p * n[1], m[2] + p * n[2], m[3] + v * n[3], m[4] + v * n[4],
+                m[5] + v * n[5], m[6] + a * n[6], m[7] + a * n[7], m[8] + a * n[8], m[9] + r * n[9],
+                m[10] + r * n[10], m[11] + r * n[11])
 
 
 @dataclass(frozen=True, slots=True)

@@ -50,7 +50,7 @@ def make_controller(name: str, gains: GainSet, airframe: Airframe, ops: Ops = SC
 
     if family == "ntsmc":
         g = gains.ntsmc
-        laws = [NtsmcLaw(g.c1[i], g.c2[i], g.p, g.q, sign(i)) for i in range(len(CHANNELS))]
+        laws = [NtsmcLaw(g.c1[i], g.c2[i], g.p, g.q, sign(i), ops) for i in range(len(CHANNELS))]
     elif family == "fosmc":
         g = gains.fosmc
         laws = [LinearSmcLaw(g.lam[i], g.k[i], sign(i)) for i in range(len(CHANNELS))]

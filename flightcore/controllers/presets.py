@@ -25,7 +25,10 @@ PAPER = GainSet(
     ntsmc=NtsmcGains(c1=(80.0, 10.0, 10.0, 60.0), c2=(225.0, 20.0, 20.0, 1.0), p=5, q=3),
     fosmc=LinearSmcGains(lam=(2.0, 40.0, 40.0, 4.0), k=(225.0, 20.0, 20.0, 1.0)),
     sosmc=SuperTwistingGains(lam=(2.0, 40.0, 40.0, 4.0), k1=(135.0, 12.0, 12.0, 0.6), k2=(225.0, 20.0, 20.0, 1.0)),
-    hga=HgaGains(epsilon=(0.05, 0.02, 0.02, 0.02), gain=1.0, time_constant_s=0.02),
+    # HGA's boundary must cover the discrete switching band: with c2 = 20 N·m a 1 ms tick changes the
+    # roll rate by c2·dt/Ixx ≈ 2.7 rad/s, so σφ, σθ swing by ≈ 0.16 rad from tick to tick and a boundary
+    # of 0.02 rad would never engage (the vehicle then sits in a period-2 cycle ≈ 0.1 rad off level).
+    hga=HgaGains(epsilon=(0.05, 0.2, 0.2, 0.02), gain=1.0, time_constant_s=0.02),
     position=PositionGains(),
     px4pid=Px4PidGains(),
 )

@@ -12,18 +12,21 @@ from __future__ import annotations
 
 import math
 
-from flightmath.ops import SCALAR, Ops, sig_pow
+from flightmath.ops import SCALAR, Ops
 
 
 class HardSign:
     """sgn σ, with sgn 0 = 0."""
 
-    __slots__ = ("_sign",)
+    __slots__ = ("_scalar", "_sign")
 
     def __init__(self, ops: Ops = SCALAR):
+        self._scalar = ops is SCALAR
         self._sign = ops.sign
 
     def __call__(self, sigma, dt: float):
+        if self._scalar:  # inlined: this runs four times every tick
+            return (sigma > 0.0) - (sigma < 0.0)
         return self._sign(sigma)
 
     def reset(self) -> None:
@@ -63,17 +66,20 @@ class NtsmcLaw:
     σ = e + (1/c1)·sig(ė)^(p/q),  acc_d = ÿ_ref − c1·(q/p)·sig(ė)^(2 − p/q),  switch = −c2·sgn σ.
     """
 
-    __slots__ = ("inv_c1", "c2", "k_acc", "a", "b", "sign")
+    __slots__ = ("inv_c1", "c2", "k_acc", "a", "b", "sign", "_copysign")
 
-    def __init__(self, c1: float, c2: float, p: int, q: int, sign):
+    def __init__(self, c1: float, c2: float, p: int, q: int, sign, ops: Ops = SCALAR):
         self.inv_c1, self.c2 = 1.0 / c1, c2
         self.k_acc = c1 * q / p
         self.a, self.b = p / q, 2.0 - p / q
         self.sign = sign
+        self._copysign = ops.copysign
 
     def update(self, e, de, acc_ref, dt: float, hold: bool = False):
-        sigma = e + self.inv_c1 * sig_pow(de, self.a)
-        acc_d = acc_ref - self.k_acc * sig_pow(de, self.b)
+        # sig(ė)^a = copysign(|ė|^a, ė): the odd-root meaning (flightmath.ops.sig_pow), in one C call.
+        m = abs(de)
+        sigma = e + self.inv_c1 * self._copysign(m ** self.a, de)
+        acc_d = acc_ref - self.k_acc * self._copysign(m ** self.b, de)
         return acc_d, sigma, -self.c2 * self.sign(sigma, dt)
 
     def reset(self) -> None:

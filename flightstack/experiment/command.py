@@ -114,7 +114,10 @@ def run_experiment(args) -> int:
         print(mc.table)
         print(f"→ {mc.out_dir}\n")
     if args.experiment == "all":
+        from flightstack.experiment.hga_sweep import run_hga_sweep
         from flightstack.experiment.results import write_results_file
+
+        run_hga_sweep(args.config, args.seed, out / "s1")
 
         path = write_results_file([out], out / "RESULTS.md")
         print(f"claims checked → {path}")

@@ -87,6 +87,24 @@ def claim_s1(d: Path) -> list[str]:
     ]
 
 
+def hga_sweep_section(d: Path) -> list[str]:
+    p = d / "s1" / "hga_sweep.json"
+    if not p.exists():
+        return []
+    h = json.loads(p.read_text())
+    ref = h["ntsmc"]
+    rows = ["", "Effect of HGA's parameters on S1 (K = 1; ε per channel z, φ, θ, ψ):", "",
+            "| ε | T [s] | position RMSE [m] | TV thrust [N/s] | TV τx [N·m/s] |", "|---|---|---|---|---|",
+            f"| plain NTSMC | — | {ref['pos_rmse_m']:.4f} | {_fmt(ref['tv_per_s']['thrust'])} | "
+            f"{_fmt(ref['tv_per_s']['tau_x'])} |"]
+    for r in h["ntsmc_hga"]:
+        eps = ", ".join(format(e, ".3g") for e in r["epsilon"])
+        status = " (diverged)" if r["diverged"] else ""
+        rows.append(f"| {eps} | {r['time_constant_s']:g} | {r['pos_rmse_m']:.4f}{status} | "
+                    f"{_fmt(r['tv_per_s']['thrust'])} | {_fmt(r['tv_per_s']['tau_x'])} |")
+    return rows
+
+
 def claim_s2(d: Path) -> list[str]:
     m = _load(d, "s2")
     need = {"fosmc", "sosmc", "ntsmc"}
@@ -178,6 +196,32 @@ def vs_px4(d: Path) -> list[str]:
     return rows if any_row else ["px4pid was not run in these scenarios."]
 
 
+def demands_section(d: Path) -> list[str]:
+    """What each controller asked of the vehicle, against what four rotors of this airframe can give."""
+    from flightmath.airframe import Airframe
+
+    a = Airframe()
+    rows = [f"Airframe limits: thrust 0 to {a.max_thrust_n:.1f} N (hover {a.mass_kg * a.gravity_mps2:.2f} N), "
+            f"|τx|, |τy| ≤ {a.max_roll_torque_nm:.2f} N·m, |τz| ≤ {a.max_yaw_torque_nm:.2f} N·m.", "",
+            "| scenario | controller | thrust min, max [N] | max abs τx [N·m] | peak climb/descent speed [m/s] |",
+            "|---|---|---|---|---|"]
+    for sc in ("s1", "s2", "s3"):
+        m = _load(d, sc)
+        if m is None:
+            continue
+        for name in m["controllers"]:
+            p = d / sc / f"{name}.csv"
+            if not p.exists():
+                continue
+            data = np.genfromtxt(p, delimiter=",", names=True, usecols=("t", "z", "thrust", "tau_x"))
+            if data.size < 3:
+                continue
+            vz = np.gradient(data["z"], data["t"])
+            rows.append(f"| {sc} | {name} | {data['thrust'].min():.1f}, {data['thrust'].max():.1f} | "
+                        f"{np.abs(data['tau_x']).max():.3g} | {vz.max():.1f} / {vz.min():.1f} |")
+    return rows
+
+
 def montecarlo_section(d: Path) -> list[str]:
     m = _load(d, "montecarlo")
     if m is None:
@@ -209,11 +253,12 @@ def config_section(d: Path) -> list[str]:
             break
     return [
         f"## Config `{config}` (from `{d}`)", "",
-        "### S1 — HGA trades a little tracking for much less chattering", "", *claim_s1(d), "",
+        "### S1 — HGA trades a little tracking for much less chattering", "", *claim_s1(d), *hga_sweep_section(d), "",
         "### S2 — NTSMC vs FOSMC (altitude) and vs SOSMC (lateral)", "", *claim_s2(d), "",
         "### S3 — SOSMC loses convergence, NTSMC stays bounded", "", *claim_s3(d), "",
         "### NTSMC against the PX4-style cascaded PID", "", *vs_px4(d), "",
         "### Monte-Carlo", "", *montecarlo_section(d), "",
+        "### What the controllers asked of the vehicle", "", *demands_section(d), "",
     ]
 
 

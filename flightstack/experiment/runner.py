@@ -114,8 +114,11 @@ def simulate(spec: RunSpec, progress: Callable[[int], None] | None = None) -> Ru
 
         if direct:
             thrust, tx, ty, tz = wrench
-            sq = mixer.squared_speeds(thrust, tx, ty, tz)
-            o1, o2, o3, o4 = (sqrt(c) if c > 0.0 else 0.0 for c in sq)
+            s1, s2, s3, s4 = mixer.squared_speeds(thrust, tx, ty, tz)
+            o1 = sqrt(s1) if s1 > 0.0 else 0.0
+            o2 = sqrt(s2) if s2 > 0.0 else 0.0
+            o3 = sqrt(s3) if s3 > 0.0 else 0.0
+            o4 = sqrt(s4) if s4 > 0.0 else 0.0
             w_g = o2 + o4 - o1 - o3
         else:
             mo = mixer.mix(*wrench)
