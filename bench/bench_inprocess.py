@@ -16,10 +16,10 @@ import time
 
 import numpy as np
 
-from flightmath.airframe import Airframe
 from flightcore.controllers import CONTROLLER_NAMES, make_controller
 from flightcore.controllers.presets import GAIN_SETS
 from flightcore.types import VehicleState
+from flightmath.airframe import Airframe
 from flightstack.experiment.batch import BatchTruth, simulate_batch
 from flightstack.experiment.evaluation import controller_metrics
 from flightstack.experiment.plant import plant_config
@@ -97,7 +97,8 @@ def main() -> None:
     rk4 = best_of(lambda: rk4_us(n), reps)
     print(f"physics: bare RK4 step (12 states, pure floats)      {rk4:7.2f} µs")
     for name in CONTROLLER_NAMES:
-        print(f"controller {name:10s} update                      {best_of(lambda: controller_us(name, n), reps):7.2f} µs")
+        cost = best_of(lambda name=name: controller_us(name, n), reps)
+        print(f"controller {name:10s} update                      {cost:7.2f} µs")
     for config in ("paper", "realistic"):
         runs = [full_run(config, duration) for _ in range(max(2, reps // 2))]
         r, total = min(runs, key=lambda x: x[0].wall_s)

@@ -61,7 +61,7 @@ class Mixer:
         sq = self.squared_speeds(thrust_n, tau_x, tau_y, tau_z)
         clipped = tuple(np.clip(s, self._lo2, self._hi2) for s in sq)
         saturated = np.zeros(np.shape(sq[0]), dtype=bool)
-        for s, c in zip(sq, clipped):
+        for s, c in zip(sq, clipped, strict=True):
             saturated |= s != c
         s1, s2, s3, s4 = clipped
         o1, o2, o3, o4 = np.sqrt(s1), np.sqrt(s2), np.sqrt(s3), np.sqrt(s4)

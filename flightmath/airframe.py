@@ -80,7 +80,7 @@ class Airframe:
     def max_yaw_torque_nm(self) -> float:
         return 2.0 * self.drag_coeff * self.omega_max_radps**2
 
-    def scaled(self, mass: float = 1.0, inertia: float = 1.0) -> "Airframe":
+    def scaled(self, mass: float = 1.0, inertia: float = 1.0) -> Airframe:
         """A copy with mass and the three principal inertias multiplied (Monte-Carlo draws)."""
         return replace(self, mass_kg=self.mass_kg * mass, ixx_kgm2=self.ixx_kgm2 * inertia,
                        iyy_kgm2=self.iyy_kgm2 * inertia, izz_kgm2=self.izz_kgm2 * inertia)

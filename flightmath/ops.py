@@ -8,8 +8,8 @@ vehicles at once. Code written against an `Ops` record works on both without bei
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 

@@ -109,7 +109,7 @@ def _channel_fn(p: ChannelProfile, ops: Ops):
         phases = rng.uniform(0.0, 2.0 * math.pi, p.components).tolist()
         # Equal shares of the amplitude keep the sum within ±amplitude at every instant.
         share = a / p.components
-        pairs = tuple(zip(freqs, phases))
+        pairs = tuple(zip(freqs, phases, strict=True))
         return lambda t: share * sum(sin(f * t + q) for f, q in pairs)
     raise AssertionError(p.kind)
 

@@ -18,7 +18,8 @@ floats (the 1 kHz tick) or N vehicles in numpy arrays (Monte-Carlo batches).
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 from flightmath.airframe import Airframe
 from flightmath.ops import SCALAR, Ops
@@ -42,12 +43,12 @@ class PlantConstants(NamedTuple):
     jr_iyy: float  # Jr/Iyy
 
     @classmethod
-    def of(cls, a: Airframe) -> "PlantConstants":
+    def of(cls, a: Airframe) -> PlantConstants:
         return cls.from_values(a.gravity_mps2, a.mass_kg, a.ixx_kgm2, a.iyy_kgm2, a.izz_kgm2,
                                a.rotor_inertia_kgm2)
 
     @classmethod
-    def from_values(cls, g, mass, ixx, iyy, izz, jr) -> "PlantConstants":
+    def from_values(cls, g, mass, ixx, iyy, izz, jr) -> PlantConstants:
         """From raw numbers, which may be arrays of per-vehicle values."""
         return cls(g, 1.0 / mass, (iyy - izz) / ixx, (izz - ixx) / iyy, (ixx - iyy) / izz,
                    1.0 / ixx, 1.0 / iyy, 1.0 / izz, jr / ixx, jr / iyy)

@@ -53,5 +53,6 @@ class RotorBank:
     def step_batch(self, cmd):
         """`step` for a batch: each command is an array with one entry per vehicle."""
         lo, hi, al = self._lo, self._hi, self._alpha
-        self.speeds_radps = tuple(o + al * (np.clip(c, lo, hi) - o) for o, c in zip(self.speeds_radps, cmd))
+        self.speeds_radps = tuple(o + al * (np.clip(c, lo, hi) - o)
+                                  for o, c in zip(self.speeds_radps, cmd, strict=True))
         return self.speeds_radps

@@ -101,7 +101,7 @@ def test_rk4_global_error_is_fourth_order():
     errs = []
     for h in (0.02, 0.01, 0.005):
         s = fly(s0, 1.0, wrench, 50.0, h=h, dist=dist)
-        errs.append(max(abs(a - b) for a, b in zip(s, ref)))
+        errs.append(max(abs(a - b) for a, b in zip(s, ref, strict=True)))
     order1 = math.log2(errs[0] / errs[1])
     order2 = math.log2(errs[1] / errs[2])
     assert 3.6 < order1 < 4.4 and 3.6 < order2 < 4.4, (errs, order1, order2)

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from flightmath.airframe import Airframe
-from flightmath.ops import SCALAR, Ops
 from flightcore.controllers.gains import CHANNELS, GainSet
 from flightcore.controllers.px4pid import Px4PidController
 from flightcore.controllers.sliding import HardSign, HgaSign, LinearSmcLaw, NtsmcLaw, SuperTwistingLaw
 from flightcore.controllers.smc import SlidingModeController
 from flightcore.types import Reference, VehicleState, Wrench
+from flightmath.airframe import Airframe
+from flightmath.ops import SCALAR, Ops
 
 
 class Controller(Protocol):

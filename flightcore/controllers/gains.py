@@ -17,19 +17,30 @@ class InvalidGains(ValueError):
     """Gains that make no controller; the message names the gain and what it must be."""
 
 
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check4(name: str, values) -> None:
+    if not isinstance(values, (tuple, list)):
+        raise InvalidGains(f"{name} needs 4 values (z, phi, theta, psi), got {values!r}")
+
+
 def _positive4(name: str, values) -> None:
+    _check4(name, values)
     if len(values) != 4:
         raise InvalidGains(f"{name} needs 4 values (z, phi, theta, psi), got {len(values)}")
-    for ch, v in zip(CHANNELS, values):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+    for ch, v in zip(CHANNELS, values, strict=True):
+        if not (_is_number(v) and v > 0.0):
             raise InvalidGains(f"{name}[{ch}] must be a finite number > 0, got {v!r}")
 
 
 def _nonneg4(name: str, values) -> None:
+    _check4(name, values)
     if len(values) != 4:
         raise InvalidGains(f"{name} needs 4 values (z, phi, theta, psi), got {len(values)}")
-    for ch, v in zip(CHANNELS, values):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
+    for ch, v in zip(CHANNELS, values, strict=True):
+        if not (_is_number(v) and v >= 0.0):
             raise InvalidGains(f"{name}[{ch}] must be a finite number ≥ 0, got {v!r}")
 
 
@@ -50,7 +61,8 @@ class NtsmcGains:
             if isinstance(v, bool) or not isinstance(v, int) or v <= 0 or v % 2 == 0:
                 raise InvalidGains(f"{n} must be a positive odd integer, got {v!r}")
         if not 1.0 < self.p / self.q < 2.0:
-            raise InvalidGains(f"p/q must satisfy 1 < p/q < 2, got p={self.p}, q={self.q} (p/q = {self.p / self.q:.3g})")
+            raise InvalidGains(
+                f"p/q must satisfy 1 < p/q < 2, got p={self.p}, q={self.q} (p/q = {self.p / self.q:.3g})")
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,9 +101,9 @@ class HgaGains:
 
     def __post_init__(self) -> None:
         _positive4("epsilon", self.epsilon)
-        if not (math.isfinite(self.gain) and self.gain > 0):
+        if not (_is_number(self.gain) and self.gain > 0):
             raise InvalidGains(f"HGA gain K must be > 0, got {self.gain!r}")
-        if not (math.isfinite(self.time_constant_s) and self.time_constant_s > 0):
+        if not (_is_number(self.time_constant_s) and self.time_constant_s > 0):
             raise InvalidGains(f"HGA time constant T must be > 0 s, got {self.time_constant_s!r}")
 
 
@@ -108,9 +120,9 @@ class PositionGains:
     def __post_init__(self) -> None:
         for n in ("kp_xy", "kd_xy", "filter_omega_radps", "filter_zeta"):
             v = getattr(self, n)
-            if not (math.isfinite(v) and v > 0):
+            if not (_is_number(v) and v > 0):
                 raise InvalidGains(f"{n} must be a finite number > 0, got {v!r}")
-        if not 0.0 < self.tilt_max_rad < math.pi / 2:
+        if not (_is_number(self.tilt_max_rad) and 0.0 < self.tilt_max_rad < math.pi / 2):
             raise InvalidGains(f"tilt_max_rad must be in (0, π/2), got {self.tilt_max_rad!r}")
 
 
@@ -148,7 +160,7 @@ class Px4PidGains:
     def __post_init__(self) -> None:
         for n in self.__dataclass_fields__:
             v = getattr(self, n)
-            if not (math.isfinite(v) and v >= 0):
+            if not (_is_number(v) and v >= 0):
                 raise InvalidGains(f"{n} must be a finite number ≥ 0, got {v!r}")
 
 

@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import math
 
-from flightmath.ops import SCALAR, Ops
 from flightcore.controllers.gains import PositionGains
 from flightcore.types import Reference, VehicleState
+from flightmath.ops import SCALAR, Ops
 
 
 class CommandFilter:

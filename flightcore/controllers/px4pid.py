@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import math
 
+from flightcore.controllers.gains import Px4PidGains
+from flightcore.types import Reference, VehicleState, Wrench
 from flightmath.airframe import Airframe
 from flightmath.frames import euler_to_quat
 from flightmath.ops import SCALAR, Ops
-from flightcore.controllers.gains import Px4PidGains
-from flightcore.types import Reference, VehicleState, Wrench
 
 _D_CUTOFF_HZ = 30.0  # low-pass on derivative terms, as PX4's IMU_DGYRO_CUTOFF
 

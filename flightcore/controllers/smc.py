@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import math
 
-from flightmath.airframe import Airframe
-from flightmath.ops import SCALAR, Ops
 from flightcore.controllers.gains import PositionGains
 from flightcore.controllers.position import PositionLoop
 from flightcore.types import Reference, VehicleState, Wrench
+from flightmath.airframe import Airframe
+from flightmath.ops import SCALAR, Ops
 
 _TWO_PI = 2.0 * math.pi
 

@@ -14,17 +14,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flightmath.airframe import Airframe
-from flightmath.ops import ARRAY
 from flightcore.controllers import make_controller
 from flightcore.controllers.gains import GainSet
 from flightcore.mixer import Mixer
 from flightcore.types import VehicleState
+from flightmath.airframe import Airframe
+from flightmath.ops import ARRAY
+from flightstack.experiment.plant import PlantConfig
+from flightstack.experiment.runner import DIVERGENCE_POS_M, DIVERGENCE_TILT_RAD
 from sitl.disturbances import DisturbanceProfile
 from sitl.dynamics import PlantConstants, ground_contact_array, make_stepper
 from sitl.rotors import RotorBank, rotor_wrench
-from flightstack.experiment.plant import PlantConfig
-from flightstack.experiment.runner import DIVERGENCE_POS_M, DIVERGENCE_TILT_RAD
 
 ERROR_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 INPUT_CHANNELS = ("thrust", "tau_x", "tau_y", "tau_z")

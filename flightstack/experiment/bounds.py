@@ -11,6 +11,8 @@ the factor β, which vanishes at ė = 0, so its bound |σ0|/(c2 − Δ) does not
     t_reach ≤ max(0, sgn(σ0)·ė0)/(k − Δ) + ė*/(4(k − Δ)) + 4|σ0|/ė*.
 FOSMC (σ = ė + λe): σ̇ = −k·sgn σ + d, so t_reach ≤ |σ0|/(k − Δ) exactly as the textbook has it.
 Super-twisting and HGA laws have no bound this simple: None.
+The measured reaching time is the first 1 ms sample on or past the manifold, up to one tick after the
+continuous-time crossing, so each bound is given for the sampled record: the continuous bound + one tick.
 """
 
 from __future__ import annotations
@@ -18,20 +20,21 @@ from __future__ import annotations
 import math
 
 
-def ntsmc_reach_bound(sigma0: float, de0: float, k: float, delta: float, c1: float, p: int, q: int) -> float | None:
+def ntsmc_reach_bound(sigma0: float, de0: float, k: float, delta: float, c1: float, p: int, q: int,
+                      dt: float = 1e-3) -> float | None:
     margin = k - delta
     if not margin > 0.0:
         return None
     e_star = (margin * p / (q * c1)) ** 3
     away = max(0.0, math.copysign(1.0, sigma0) * de0) if sigma0 != 0.0 else 0.0
-    return away / margin + e_star / (4.0 * margin) + 4.0 * abs(sigma0) / e_star
+    return away / margin + e_star / (4.0 * margin) + 4.0 * abs(sigma0) / e_star + dt
 
 
-def fosmc_reach_bound(sigma0: float, k: float, delta: float) -> float | None:
+def fosmc_reach_bound(sigma0: float, k: float, delta: float, dt: float = 1e-3) -> float | None:
     margin = k - delta
     if not margin > 0.0:
         return None
-    return abs(sigma0) / margin
+    return abs(sigma0) / margin + dt
 
 
 def ntsmc_initial_rate(sigma0: float, e0: float, c1: float, p: int, q: int) -> float:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
@@ -127,7 +126,7 @@ def run_experiment(args) -> int:
 def write_results(args) -> int:
     from flightstack.experiment.results import write_results_file
 
-    missing = [d for d in args.dirs if not (d / "s1" / "metrics.json").exists() and not (d / "s2" / "metrics.json").exists()]
+    missing = [d for d in args.dirs if not any((d / sc / "metrics.json").exists() for sc in SCENARIO_NAMES)]
     if missing:
         print(f"flightstack results: error: no experiment output in {', '.join(map(str, missing))} "
               "(run `flightstack experiment all --out DIR` first)", file=sys.stderr)

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flightmath.airframe import Airframe
 from flightcore.controllers.presets import GAIN_SETS
+from flightmath.airframe import Airframe
 from flightstack.experiment.evaluation import scenario_metrics
 from flightstack.experiment.plant import plant_config
 from flightstack.experiment.progress import Progress
@@ -61,7 +61,7 @@ def write_scenario_dir(out_root: Path, name: str, sc: Scenario, metrics: dict, r
     from flightstack.experiment.figures import write_figures  # matplotlib only when writing
 
     out_root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out_root))
+    tmp = make_staging_dir(out_root, name)
     try:
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n")
         for r in results:
@@ -81,6 +81,16 @@ def write_scenario_dir(out_root: Path, name: str, sc: Scenario, metrics: dict, r
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def make_staging_dir(out_root: Path, name: str) -> Path:
+    """A hidden directory next to the final one, with the permissions a plain mkdir would give
+    (mkdtemp makes it private, and it is renamed into place as the results directory)."""
+    tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out_root))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)
+    return tmp
 
 
 def write_csv(path: Path, r: RunResult) -> None:

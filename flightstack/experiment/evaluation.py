@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from flightmath.airframe import Airframe
 from flightcore.controllers.gains import GainSet
+from flightmath.airframe import Airframe
 from flightstack.experiment import bounds
 from flightstack.experiment.metrics import channel_metrics, input_metrics, sigma_metrics
 from flightstack.experiment.runner import RunResult

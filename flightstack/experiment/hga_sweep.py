@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flightmath.airframe import Airframe
 from flightcore.controllers.presets import GAIN_SETS
+from flightmath.airframe import Airframe
 from flightstack.experiment.plant import plant_config
 from flightstack.experiment.runner import RunSpec, simulate
 from flightstack.experiment.scenarios import scenario

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flightmath.airframe import Airframe
 from flightcore.controllers.presets import GAIN_SETS
+from flightmath.airframe import Airframe
 from flightstack.experiment.batch import (
     ERROR_CHANNELS,
     INPUT_CHANNELS,
@@ -29,6 +29,7 @@ from flightstack.experiment.batch import (
     BatchTruth,
     simulate_batch,
 )
+from flightstack.experiment.driver import make_staging_dir
 from flightstack.experiment.evaluation import CUTOFF_HZ, TRANSIENT_S
 from flightstack.experiment.metrics import channel_metrics, input_metrics, sigma_metrics
 from flightstack.experiment.plant import plant_config
@@ -148,7 +149,7 @@ def _write(out_root: Path, metrics: dict, done: list[dict], draws: dict) -> Path
     from flightstack.experiment.figures_mc import write_boxplots
 
     out_root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".montecarlo-", dir=out_root))
+    tmp = make_staging_dir(out_root, "montecarlo")
     try:
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n")
         per_run = {"draws": draws, "runs": {d["controller"]: d["runs"] for d in done}}

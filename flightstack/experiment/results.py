@@ -65,7 +65,8 @@ def claim_s1(d: Path) -> list[str]:
     if a["diverged"] or b["diverged"]:
         return [f"ntsmc {_status(a)}, ntsmc-hga {_status(b)}: **not comparable**."]
     ra, rb = _pos_rmse(a), _pos_rmse(b)
-    rows = ["| input | TV/s NTSMC | TV/s NTSMC-HGA | change | HF share NTSMC | HF share HGA |", "|---|---|---|---|---|---|"]
+    rows = ["| input | TV/s NTSMC | TV/s NTSMC-HGA | change | HF share NTSMC | HF share HGA |",
+            "|---|---|---|---|---|---|"]
     drops = []
     for u in ("thrust", "tau_x", "tau_y", "tau_z"):
         ta, tb = _tv(a, u), _tv(b, u)
@@ -233,7 +234,7 @@ def montecarlo_section(d: Path) -> list[str]:
     for name, e in m["controllers"].items():
         dist = e["distribution"]
 
-        def cell(ch):
+        def cell(ch, dist=dist):
             if not dist["channels"]:
                 return "—"
             st = dist["channels"][ch]["rmse"]

@@ -10,21 +10,21 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
-from flightmath.airframe import Airframe
 from flightcore.controllers import make_controller
 from flightcore.controllers.gains import GainSet
 from flightcore.mixer import Mixer
 from flightcore.types import VehicleState
+from flightmath.airframe import Airframe
+from flightstack.experiment.plant import PlantConfig
 from sitl.disturbances import DisturbanceProfile
 from sitl.dynamics import PlantConstants, ground_contact, make_stepper
 from sitl.rotors import RotorBank, rotor_wrench
 from sitl.sensors import StateNoise
-from flightstack.experiment.plant import PlantConfig
 
 # Recorded per tick; CSV columns and figure inputs. Wrench is what acts on the model.
 COLUMNS = (
