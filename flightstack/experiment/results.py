@@ -77,8 +77,14 @@ def claim_s1(d: Path) -> list[str]:
     rise = (rb - ra) / ra
     tv_ok = float(np.mean(drops)) >= HGA_TV_DROP
     rmse_ok = 0.0 <= rise <= HGA_RMSE_RISE
-    verdict = ("**holds**" if tv_ok and rmse_ok else
-               "**partly holds**" if tv_ok or rmse_ok else "**does not hold**")
+    if tv_ok and rmse_ok:
+        verdict = "**holds**"
+    elif tv_ok and rise < 0.0:
+        verdict = "**partly holds**: chattering falls as claimed, but tracking improves rather than degrades (no trade-off)"
+    elif tv_ok:
+        verdict = "**partly holds**: chattering falls as claimed, but tracking degrades by more than a little"
+    else:
+        verdict = "**does not hold**: chattering does not fall by the stated share"
     return [
         f"Mean position RMSE: NTSMC {ra:.4f} m, NTSMC-HGA {rb:.4f} m ({rise:+.1%}). "
         f"Mean drop of the inputs' total variation: {np.mean(drops):.0%}.",
