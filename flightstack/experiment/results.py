@@ -80,7 +80,8 @@ def claim_s1(d: Path) -> list[str]:
     if tv_ok and rmse_ok:
         verdict = "**holds**"
     elif tv_ok and rise < 0.0:
-        verdict = "**partly holds**: chattering falls as claimed, but tracking improves rather than degrades (no trade-off)"
+        verdict = ("**partly holds**: chattering falls as claimed, but tracking improves rather than degrades "
+                   "(no trade-off)")
     elif tv_ok:
         verdict = "**partly holds**: chattering falls as claimed, but tracking degrades by more than a little"
     else:
