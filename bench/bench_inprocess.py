@@ -22,7 +22,7 @@ from flightcore.types import VehicleState
 from flightmath.airframe import Airframe
 from flightstack.experiment.batch import BatchTruth, simulate_batch
 from flightstack.experiment.evaluation import controller_metrics
-from flightstack.experiment.plant import plant_config
+from sitl.config import plant_config
 from flightstack.experiment.runner import RunSpec, simulate
 from flightstack.experiment.scenarios import scenario
 from sitl.disturbances import DisturbanceProfile

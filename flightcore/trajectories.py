@@ -57,6 +57,7 @@ __all__ = [
     "Hover",
     "Lemniscate",
     "Step",
+    "Transition",
     "Viviani",
     "make_trajectory",
 ]
@@ -270,6 +271,57 @@ class Step(_Trajectory):
         t = np.asarray(t, dtype=float)
         after = t >= self.t_step
         return Reference(*(np.where(after, e, b) for b, e in zip(self._before, self._after, strict=True)))
+
+
+@dataclass(frozen=True, slots=True)
+class Transition(_Trajectory):
+    """A smooth move from ``start`` to ``end`` (m, NWU) beginning at ``t0`` and lasting ``duration`` s.
+
+    Minimum-jerk quintic blend p = start + (end − start)·b(u), u = (t − t0)/duration,
+    b = 10u³ − 15u⁴ + 6u⁵: it starts and ends at rest with zero acceleration, so position, velocity and
+    acceleration are continuous (the NTSMC needs ÿ_ref). Peak speed is 1.875·|end − start|/duration.
+    Before t0 it holds ``start``, after t0 + duration it holds ``end``; yaw is held at ``yaw``.
+    """
+
+    name: ClassVar[str] = "transition"
+
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    end: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    t0: float = 0.0
+    duration: float = 1.0
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        _set_vector(self, "start", 3)
+        _set_vector(self, "end", 3)
+        _set_number(self, "t0")
+        _set_number(self, "duration", positive=True)
+        _set_number(self, "yaw")
+
+    @classmethod
+    def at_speed(cls, start, end, t0: float, speed_mps: float, yaw: float = 0.0) -> "Transition":
+        """The transition whose peak speed is `speed_mps` (at least 0.1 s long)."""
+        if not (math.isfinite(speed_mps) and speed_mps > 0.0):
+            raise ValueError(f"Transition: speed_mps must be > 0, got {speed_mps!r}")
+        dist = math.dist(start, end)
+        return cls(tuple(start), tuple(end), t0, max(0.1, 1.875 * dist / speed_mps), yaw)
+
+    def _eval(self, o: Ops, u):
+        b = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+        bd = 30.0 * u * u * (1.0 - u) * (1.0 - u) / self.duration
+        bdd = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (self.duration * self.duration)
+        (sx, sy, sz), (ex, ey, ez) = self.start, self.end
+        dx, dy, dz = ex - sx, ey - sy, ez - sz
+        return Reference(sx + dx * b, sy + dy * b, sz + dz * b, dx * bd, dy * bd, dz * bd,
+                         dx * bdd, dy * bdd, dz * bdd, self.yaw, 0.0, 0.0)
+
+    def at(self, t: float) -> Reference:
+        u = (t - self.t0) / self.duration
+        return self._eval(SCALAR, 0.0 if u < 0.0 else 1.0 if u > 1.0 else u)
+
+    def at_array(self, t: np.ndarray) -> Reference:
+        t = np.asarray(t, dtype=float)
+        return _broadcast(self._eval(ARRAY, np.clip((t - self.t0) / self.duration, 0.0, 1.0)), t)
 
 
 # --- periodic curves -------------------------------------------------------------------------------------
@@ -512,7 +564,8 @@ class Lemniscate(_Periodic):
 
 # --- registry --------------------------------------------------------------------------------------------
 
-TRAJECTORIES: dict[str, type] = {cls.name: cls for cls in (Hover, Step, Viviani, Circle, Lemniscate, Helix)}
+TRAJECTORIES: dict[str, type] = {cls.name: cls for cls in (Hover, Step, Transition, Viviani, Circle, Lemniscate,
+                                                              Helix)}
 
 
 def make_trajectory(name: str, **params: Any) -> _Trajectory:

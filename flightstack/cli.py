@@ -12,8 +12,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flightstack", description=__doc__)
     parser.add_argument("--version", action="version", version=f"flightstack {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    from flightstack import launcher, processes
     from flightstack.experiment import command as experiment_command
 
+    launcher.add_parser(sub)
+    processes.add_parsers(sub)
     experiment_command.add_parsers(sub)
     return parser
 

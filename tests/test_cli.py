@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from flightcore.controllers import CONTROLLER_NAMES
-from flightstack.experiment.plant import CONFIG_NAMES
+from sitl.config import CONFIG_NAMES
 from flightstack.experiment.runner import COLUMNS
 from flightstack.experiment.scenarios import SCENARIO_NAMES
 

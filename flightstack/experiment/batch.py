@@ -20,7 +20,7 @@ from flightcore.mixer import Mixer
 from flightcore.types import VehicleState
 from flightmath.airframe import Airframe
 from flightmath.ops import ARRAY
-from flightstack.experiment.plant import PlantConfig
+from sitl.config import PlantConfig
 from flightstack.experiment.runner import DIVERGENCE_POS_M, DIVERGENCE_TILT_RAD
 from sitl.disturbances import DisturbanceProfile
 from sitl.dynamics import PlantConstants, ground_contact_array, make_stepper

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from flightcore.controllers import CONTROLLER_NAMES
-from flightstack.experiment.plant import CONFIG_NAMES
+from sitl.config import CONFIG_NAMES
 from flightstack.experiment.scenarios import SCENARIO_NAMES
 
 EXPERIMENTS = (*SCENARIO_NAMES, "montecarlo", "all")

@@ -11,7 +11,7 @@ import numpy as np
 
 from flightcore.controllers.presets import GAIN_SETS
 from flightmath.airframe import Airframe
-from flightstack.experiment.plant import plant_config
+from sitl.config import plant_config
 from flightstack.experiment.runner import RunSpec, simulate
 from flightstack.experiment.scenarios import scenario
 

@@ -20,7 +20,7 @@ from flightcore.controllers.gains import GainSet
 from flightcore.mixer import Mixer
 from flightcore.types import VehicleState
 from flightmath.airframe import Airframe
-from flightstack.experiment.plant import PlantConfig
+from sitl.config import PlantConfig
 from sitl.disturbances import DisturbanceProfile
 from sitl.dynamics import PlantConstants, ground_contact, make_stepper
 from sitl.rotors import RotorBank, rotor_wrench

@@ -1,7 +1,8 @@
-"""How the controller's wrench reaches the model: the two configurations of the experiments.
+"""How the controller's commands reach the model: the two configurations of the simulator.
 
 - `paper`: the wrench is applied to the model directly (no rotor limits, no lag, no noise), as the
-  paper's Simulink model does; rotor speeds are still derived from it for the gyroscopic terms.
+  paper's Simulink model does; rotor speeds are still derived from it for the gyroscopic terms. Over the
+  simulator link the motor commands are then signed (a negative command is a negative Ω², a pull).
 - `realistic`: the wrench goes through the mixer to four rotors with speed limits and a first-order lag,
   and the controller sees the state through seeded estimator noise.
 """

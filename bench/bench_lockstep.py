@@ -1,0 +1,63 @@
+"""Lockstep SITL speed: the real-time factor at --speed 0 for each CPU placement, and the wall-clock
+jitter at --speed 1 (|period − 1 ms| percentiles and overruns), both from the core's own tick statistics.
+
+    python bench/bench_lockstep.py [--rtf-seconds 20] [--jitter-seconds 60] [--skip-jitter]
+
+Targets (issue "Strict lockstep SITL…"): RTF ≥ 12× at --speed 0; at --speed 1, p99 |period − 1 ms| ≤ 150 µs.
+The flight is `flightstack up --hover 2` with NTSMC in the realistic config (full sensors every tick).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def fly(speed: float, seconds: float, placement: str, workdir: Path) -> tuple[dict, np.ndarray, float]:
+    stats = workdir / f"stats-{placement}-{speed:g}.json"
+    argv = [sys.executable, "-m", "flightstack.cli", "up", "--speed", str(speed), "--hover", "2", "--duration",
+            str(seconds), "--placement", placement, "--instance", "90", "--stats", str(stats)]
+    t0 = time.perf_counter()
+    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=seconds * 3 + 120)
+    wall = time.perf_counter() - t0
+    return json.loads(stats.read_text()), np.load(stats.with_suffix(".periods.npy")), wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rtf-seconds", type=float, default=20.0)
+    ap.add_argument("--jitter-seconds", type=float, default=60.0)
+    ap.add_argument("--skip-jitter", action="store_true")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        print(f"lockstep at --speed 0, {args.rtf_seconds:g} s simulated (target ≥ 12× real time):")
+        for placement in ("same", "split", "split-spin", "none"):
+            s, periods, wall = fly(0.0, args.rtf_seconds, placement, work)
+            mean = float(np.mean(periods))
+            c = s["compute_us"]
+            print(f"  placement {placement:5s}: real-time factor {1000.0 / mean:5.1f}×  (tick period p50 "
+                  f"{s['period_us']['p50']:.0f} µs, p99 {s['period_us']['p99']:.0f} µs; core compute p50 "
+                  f"{c['p50']:.0f} µs; whole command incl. start-up {args.rtf_seconds / wall:4.1f}×)")
+        if args.skip_jitter:
+            return
+        print(f"wall-clock jitter at --speed 1 over {args.jitter_seconds:g} s (target p99 ≤ 150 µs):")
+        for placement in ("split", "same"):
+            s, periods, _ = fly(1.0, args.jitter_seconds, placement, work)
+            jitter = np.abs(periods - 1000.0)
+            p50, p99, p999 = np.percentile(jitter, [50, 99, 99.9])
+            over2 = int(np.sum(periods > 2000.0))
+            print(f"  placement {placement:5s}: |period − 1 ms| p50 {p50:.0f} / p99 {p99:.0f} / p99.9 {p999:.0f} / "
+                  f"max {jitter.max():.0f} µs; periods > 2 ms: {over2}; compute overruns (> 1 ms): "
+                  f"{s['overruns']}")
+
+
+if __name__ == "__main__":
+    main()

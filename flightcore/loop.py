@@ -1,0 +1,97 @@
+"""The flight core process: connect to the simulator, answer every tick, survive the simulator leaving.
+
+On losing the simulator the core reports it and, by default, waits for it to come back (as PX4 waits for
+its simulator); a new simulator restarts time, so the core resets its controllers and commander. With
+`exit_on_sim_loss` it exits with code 3 instead.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from flightcore.core import FlightCore
+from flightcore.simlink import SimLink, SimLinkClosed
+from flightcore.timing import TickStats
+
+EXIT_SIM_LOST = 3
+STATUS_PERIOD_S = 5.0  # wall-clock seconds between status lines (printed between ticks, never inside one)
+
+
+class CoreLoop:
+    def __init__(self, core: FlightCore, link: SimLink, exit_on_sim_loss: bool = False, out=None,
+                 busy_poll: bool = False, status_period_s: float | None = STATUS_PERIOD_S):
+        self.core, self.link = core, link
+        self.exit_on_sim_loss = exit_on_sim_loss
+        self.busy_poll = busy_poll
+        self.status_period_s = status_period_s
+        self._next_status = time.perf_counter() + (status_period_s or 0.0)
+        self._measured: tuple | None = None
+        self.stats = TickStats()
+        self.out = out or sys.stderr
+        self.running = True
+        self._answered_t: int | None = None
+        self._answer: tuple = (0.0, 0.0, 0.0, 0.0)
+
+    def say(self, text: str) -> None:
+        print(f"core: {text}", file=self.out, flush=True)
+
+    def stop(self) -> None:
+        self.running = False
+
+    def status(self) -> None:
+        m, t = self._measured, (self.core.last_t_us or 0) / 1e6
+        if m is None:
+            return
+        s = self.stats.summary()
+        p = s["period_us"]
+        rate = f"{1e6 / p['mean']:.0f} ticks/s ({1e3 / p['mean']:.1f}× real time)" if p else "—"
+        self.say(f"t = {t:8.2f} s  {'ARMED' if self.core.armed else 'disarmed'}  position NWU "
+                 f"({m[0]:6.2f}, {m[1]:6.2f}, {m[2]:6.2f}) m  {rate}  overruns {s['overruns']}")
+
+    def run(self) -> int:
+        waiting_reported = False
+        while self.running:
+            if not self.link.connect():
+                if not waiting_reported:
+                    self.say(f"waiting for the simulator on tcp {self.link.host}:{self.link.port}")
+                    waiting_reported = True
+                time.sleep(0.2)
+                continue
+            waiting_reported = False
+            self.say(f"connected to the simulator on tcp {self.link.host}:{self.link.port}")
+            self.core.reset()
+            self._answered_t = None
+            self.stats.break_period()
+            try:
+                self._serve()
+            except SimLinkClosed as e:
+                self.say(f"lost the simulator at t = {(self.core.last_t_us or 0) / 1e6:.3f} s ({e})")
+                self.link.close()
+                if self.exit_on_sim_loss:
+                    return EXIT_SIM_LOST
+                continue
+        self.link.close()
+        return 0
+
+    def _serve(self) -> None:
+        link, core, stats = self.link, self.core, self.stats
+        perf = time.perf_counter_ns
+        while self.running:
+            for t_us, measured in link.states(0.5, self.busy_poll):
+                start = perf()
+                if t_us == self._answered_t:  # the simulator repeated a tick: repeat our answer, don't re-run
+                    link.send(t_us, self._answer, core.armed)
+                    continue
+                if self._answered_t is not None and t_us < self._answered_t:
+                    self.say(f"simulator time went back from {self._answered_t / 1e6:.3f} s to "
+                             f"{t_us / 1e6:.3f} s: resetting")
+                    core.reset()
+                commands = core.tick(t_us, measured)
+                link.send(t_us, commands, core.armed)
+                self._answered_t, self._answer = t_us, commands
+                stats.record(start, perf())
+                self._measured = measured
+            if self.status_period_s and time.perf_counter() >= self._next_status:
+                self._next_status += self.status_period_s
+                self.status()

@@ -1,0 +1,94 @@
+"""The simulator link's wire format, written once for both ends (PX4's simulator MAVLink API, made exact).
+
+Each 1 ms tick the simulator sends, in one TCP write: HIL_GPS (every GPS_PERIOD_TICKS), HIL_SENSOR, and
+last the state as ODOMETRY, all with the tick's `time_usec`. The core answers with one
+HIL_ACTUATOR_CONTROLS carrying the same `time_usec`; only then does the simulator integrate.
+
+The state travels as ODOMETRY, not HIL_STATE_QUATERNION: ODOMETRY carries position, velocity and body
+rates as float32 (velocity resolution ≈ 1e-7 relative), while HIL_STATE_QUATERNION quantises velocity
+to whole cm/s and position to 1e-7° (≈ 1 cm). NTSMC's sig(ė)^(1/3) turns a 1 cm/s step into metres per
+second squared of command jitter (CONTROL.md), so the quantised message would inject noise the
+controller amplifies. ODOMETRY: frame LOCAL_NED for pose and twist, body rates FRD.
+
+Motor commands: controls[0:4] = Ω_i/Ω_max for rotors 1–4 (eq 5's numbering), in [0, 1] for a real
+vehicle. In the `paper` config (wrench applied directly) a command may be negative: u = −√(−Ω²)/Ω_max
+stands for a negative Ω², so any wrench round-trips exactly.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightmath.frames import euler_to_quat, quat_nwu_to_ned, quat_to_euler
+
+SIM_PORT_BASE = 4560
+GPS_PERIOD_TICKS = 100  # 10 Hz, a GPS receiver's rate
+MOTORS = 4
+LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0: lockstep, as PX4 sets it
+_NAN21 = [float("nan")] * 21
+_ZERO12 = [0.0] * 12
+
+
+def sim_port(instance: int) -> int:
+    return SIM_PORT_BASE + instance
+
+
+def new_mavlink(system_id: int, component_id: int) -> mavlink.MAVLink:
+    """A MAVLink 2 codec with no file behind it: we pack and parse bytes ourselves."""
+    mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+    mav.robust_parsing = True  # garbage yields MAVLink_bad_data instead of an exception
+    return mav
+
+
+def encode_state(mav, t_us: int, m: tuple) -> bytes:
+    """ODOMETRY from a measured state (x, y, z, vx, vy, vz, φ, θ, ψ, P, Q, R) in NWU/FLU."""
+    q = quat_nwu_to_ned(euler_to_quat(m[6], m[7], m[8]))
+    return mav.odometry_encode(
+        t_us, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, m[0], -m[1], -m[2], q,
+        m[3], -m[4], -m[5], m[9], -m[10], -m[11], _NAN21, _NAN21, 0, mavlink.MAV_ESTIMATOR_TYPE_NAIVE,
+        100).pack(mav)
+
+
+def decode_state(msg) -> tuple:
+    """ODOMETRY → (x, y, z, vx, vy, vz, φ, θ, ψ, P, Q, R) in NWU/FLU."""
+    qn = msg.q
+    phi, theta, psi = quat_to_euler(quat_nwu_to_ned((qn[0], qn[1], qn[2], qn[3])))
+    return (msg.x, -msg.y, -msg.z, msg.vx, -msg.vy, -msg.vz, phi, theta, psi,
+            msg.rollspeed, -msg.pitchspeed, -msg.yawspeed)
+
+
+def encode_sensor(mav, t_us: int, accel_flu, gyro_flu, pressure_pa: float, mag_flu, altitude_m: float,
+                  temperature_c: float = 20.0) -> bytes:
+    """HIL_SENSOR in FRD: specific force m/s², rates rad/s, field gauss, pressure hPa."""
+    return mav.hil_sensor_encode(
+        t_us, accel_flu[0], -accel_flu[1], -accel_flu[2], gyro_flu[0], -gyro_flu[1], -gyro_flu[2],
+        mag_flu[0], -mag_flu[1], -mag_flu[2], pressure_pa / 100.0, 0.0, altitude_m, temperature_c,
+        0x1FFF).pack(mav)
+
+
+def encode_gps(mav, t_us: int, lat_deg: float, lon_deg: float, alt_m: float, vel_ned: tuple) -> bytes:
+    vn, ve, vd = vel_ned
+    ground = math.hypot(vn, ve)
+    cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0)) if ground > 0.1 else 65535
+    return mav.hil_gps_encode(
+        t_us, 3, int(round(lat_deg * 1e7)), int(round(lon_deg * 1e7)), int(round(alt_m * 1000.0)), 80, 120,
+        min(int(round(ground * 100.0)), 65534), int(round(vn * 100.0)), int(round(ve * 100.0)),
+        int(round(vd * 100.0)), cog % 36000 if cog != 65535 else cog, 12).pack(mav)
+
+
+def encode_actuators(mav, t_us: int, commands: tuple, armed: bool) -> bytes:
+    controls = list(commands) + _ZERO12
+    mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
+    return mav.hil_actuator_controls_encode(t_us, controls, mode, LOCKSTEP_FLAG).pack(mav)
+
+
+def command_to_squared_speed(u: float, omega_max: float) -> float:
+    """A motor command → the Ω² it asks for (negative only in the `paper` config)."""
+    w = u * omega_max
+    return w * w if u >= 0.0 else -w * w
+
+
+def squared_speed_to_command(sq: float, omega_max: float) -> float:
+    return math.sqrt(sq) / omega_max if sq >= 0.0 else -math.sqrt(-sq) / omega_max

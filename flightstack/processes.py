@@ -1,0 +1,160 @@
+"""`flightstack sitl` and `flightstack core`: the two lockstep processes, each a thin shell around its package."""
+
+from __future__ import annotations
+
+import gc
+import json
+import math
+import os
+import signal
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from flightcore.controllers import CONTROLLER_NAMES
+from sitl.config import CONFIG_NAMES
+from sitl.disturbances import NAMED_PROFILES
+
+
+class Stop(Exception):
+    """Raised by SIGTERM/SIGINT handlers so blocking waits end at once."""
+
+
+def _raise_stop(signum, frame):
+    raise Stop(signal.Signals(signum).name)
+
+
+def install_stop_handlers() -> None:
+    signal.signal(signal.SIGTERM, _raise_stop)
+    signal.signal(signal.SIGINT, _raise_stop)
+
+
+def pin_cpu(cpu: int | None) -> None:
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+
+
+def add_parsers(sub) -> None:
+    s = sub.add_parser("sitl", help="the simulated quadrotor, serving the lockstep link on TCP 4560 + instance",
+                       description="Run the simulator: one 1 ms tick per answer from the flight core.")
+    s.add_argument("--instance", type=int, default=0, help="instance I: TCP port 4560 + I, sysid 1 + I")
+    s.add_argument("--speed", type=float, default=1.0, help="0 = as fast as possible, 1 = real time, N = N× real time")
+    s.add_argument("--config", default="realistic", help=f"one of {', '.join(CONFIG_NAMES)}")
+    s.add_argument("--disturbance", default="none", help=f"one of {', '.join(NAMED_PROFILES)}")
+    s.add_argument("--seed", type=int, default=0, help="seed of sensor noise and gusts")
+    s.add_argument("--home", default=None, help="LAT,LON,ALT of the home point (default PX4's: Zürich)")
+    s.add_argument("--log", type=Path, default=None, help="write the ground-truth state log here")
+    s.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
+    s.add_argument("--stall-timeout", type=float, default=1.0, help="report a stall after this many seconds")
+    s.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
+    s.add_argument("--busy-poll", action="store_true", help="spin on the socket instead of sleeping (a CPU each)")
+    s.set_defaults(handler=run_sitl)
+
+    c = sub.add_parser("core", help="the flight core: the 1 kHz tick, connected to the simulator",
+                       description="Run the flight core against a simulator on TCP 4560 + instance.")
+    c.add_argument("--instance", type=int, default=0)
+    c.add_argument("--controller", default="ntsmc", help=f"one of {', '.join(CONTROLLER_NAMES)}")
+    c.add_argument("--config", default="realistic", help="gain set, and whether thrust can reverse (paper)")
+    c.add_argument("--hover", type=float, default=None, metavar="ALT", help="arm, take off and hold ALT metres")
+    c.add_argument("--exit-on-sim-loss", action="store_true",
+                   help="exit (code 3) when the simulator goes away, instead of waiting for it")
+    c.add_argument("--stats", type=Path, default=None, help="write tick-timing statistics (JSON) here at exit")
+    c.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
+    c.add_argument("--busy-poll", action="store_true", help="spin on the socket instead of sleeping (a CPU each)")
+    c.set_defaults(handler=run_core)
+
+
+def _fail(prog: str, text: str) -> int:
+    print(f"flightstack {prog}: error: {text}", file=sys.stderr)
+    return 2
+
+
+def _check_common(args, prog: str) -> str | None:
+    if not 0 <= args.instance <= 255:
+        return f"--instance must be in 0 … 255, got {args.instance}"
+    if args.config not in CONFIG_NAMES:
+        return f"unknown config {args.config!r}; choose one of {', '.join(CONFIG_NAMES)}"
+    if args.cpu is not None and args.cpu not in os.sched_getaffinity(0):
+        return f"--cpu {args.cpu} is not available here; CPUs: {sorted(os.sched_getaffinity(0))}"
+    return None
+
+
+def run_sitl(args) -> int:
+    from flightmath.airframe import Airframe
+    from flightmath.geo import DEFAULT_HOME, Home
+    from sitl.config import plant_config
+    from sitl.disturbances import named_profile
+    from sitl.lockstep import LockstepServer, Shutdown
+    from sitl.statelog import StateLog
+    from sitl.vehicle import SimVehicle
+
+    err = _check_common(args, "sitl")
+    if err is None and not (math.isfinite(args.speed) and args.speed >= 0):
+        err = f"--speed must be ≥ 0 (0 = as fast as possible), got {args.speed}"
+    if err is None and args.disturbance not in NAMED_PROFILES:
+        err = f"unknown disturbance {args.disturbance!r}; choose one of {', '.join(NAMED_PROFILES)}"
+    if err is None and args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        err = f"--duration must be > 0 s, got {args.duration}"
+    home = DEFAULT_HOME
+    if err is None and args.home is not None:
+        try:
+            home = Home.parse(args.home)
+        except ValueError as e:
+            err = str(e)
+    if err:
+        return _fail("sitl", err)
+    pin_cpu(args.cpu)
+    vehicle = SimVehicle(Airframe(), plant_config(args.config), named_profile(args.disturbance, args.seed),
+                         seed=args.seed)
+    log = StateLog(args.log) if args.log else None
+    server = LockstepServer(vehicle, args.instance, args.speed, home, log, args.stall_timeout, args.duration,
+                            busy_poll=args.busy_poll)
+    install_stop_handlers()
+    try:
+        server.listen()
+    except OSError as e:
+        return _fail("sitl", str(e))
+    gc.freeze()  # start-up objects out of the collector's way: old-generation passes pause ≈ 1 ms
+    try:
+        return server.run()
+    except (Stop, Shutdown):
+        server.close()
+        return 0
+
+
+def run_core(args) -> int:
+    from flightmath.airframe import Airframe
+    from flightcore.controllers.presets import GAIN_SETS
+    from flightcore.core import FlightCore
+    from flightcore.hover import HoverCommander, IdleCommander
+    from flightcore.loop import CoreLoop
+    from flightcore.simlink import SimLink
+
+    err = _check_common(args, "core")
+    if err is None and args.controller not in CONTROLLER_NAMES:
+        err = f"unknown controller {args.controller!r}; choose one of {', '.join(CONTROLLER_NAMES)}"
+    if err is None and args.hover is not None and not (math.isfinite(args.hover) and 0 < args.hover <= 500):
+        err = f"--hover altitude must be in (0, 500] m, got {args.hover}"
+    if err:
+        return _fail("core", err)
+    pin_cpu(args.cpu)
+    commander = HoverCommander(args.hover) if args.hover is not None else IdleCommander()
+    core = FlightCore(args.controller, GAIN_SETS[args.config], Airframe(), commander,
+                      thrust_reversible=args.config == "paper")
+    loop = CoreLoop(core, SimLink(args.instance), args.exit_on_sim_loss, busy_poll=args.busy_poll)
+    install_stop_handlers()
+    gc.freeze()
+    code = 0
+    try:
+        code = loop.run()
+    except Stop:
+        pass
+    finally:
+        loop.link.close()
+        loop.say(f"stopped; {loop.stats.text()}; non-finite outputs {core.nonfinite}")
+        if args.stats:
+            summary = {**loop.stats.summary(), "nonfinite_outputs": core.nonfinite}
+            args.stats.write_text(json.dumps(summary, indent=2) + "\n")
+            np.save(args.stats.with_suffix(".periods.npy"), loop.stats.periods_us())
+    return code
