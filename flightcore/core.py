@@ -52,6 +52,7 @@ class FlightCore:
         self.controller.reset()
         self.commander.reset()
         self.last_t_us = None
+        self.ticks = 0  # ticks since the clock (re)started: the slow loops run on its divisors
         self._saturated, self._w_g = False, 0.0
 
     def set_controller(self, name: str, gains: GainSet | None = None) -> None:

@@ -1,11 +1,25 @@
-"""The core's end of the simulator link: a TCP client that yields each tick's state and sends answers."""
+"""The core's end of the simulator link: a TCP client that yields each tick's state and sends answers.
+
+Only ODOMETRY is decoded on the tick's critical path. Frames are cut from the byte stream by their MAVLink 2
+header (length byte, signature flag), and HIL_SENSOR / HIL_GPS frames are kept as bytes and decoded by
+pymavlink only when someone reads them: decoding a HIL_SENSOR costs ≈ 8 µs, a tenth of a lockstep tick.
+Anything that does not start with a MAVLink 2 frame marker goes to pymavlink's own resynchronising parser.
+"""
 
 from __future__ import annotations
 
 import socket
 import time
 
+from pymavlink.dialects.v20 import common as mavlink
+
 from flightmath.hil import decode_state, encode_actuators, new_mavlink, sim_port
+
+_STX2 = 0xFD
+_HEADER = 10
+_ODOMETRY = mavlink.MAVLINK_MSG_ID_ODOMETRY
+_HIL_SENSOR = mavlink.MAVLINK_MSG_ID_HIL_SENSOR
+_HIL_GPS = mavlink.MAVLINK_MSG_ID_HIL_GPS
 
 
 class SimLinkClosed(Exception):
@@ -18,8 +32,31 @@ class SimLink:
         self.mav = new_mavlink(1 + instance, 1)
         self.sock: socket.socket | None = None
         self.bad_frames = 0
-        self.sensor = None  # the latest HIL_SENSOR
-        self.gps = None  # the latest HIL_GPS
+        self._pending = bytearray()
+        self._sensor_frame: bytes | None = None
+        self._gps_frame: bytes | None = None
+
+    @property
+    def sensor(self):
+        """The latest HIL_SENSOR (decoded on first access), or None."""
+        return self._decode_kept("_sensor_frame")
+
+    @property
+    def gps(self):
+        """The latest HIL_GPS (decoded on first access), or None."""
+        return self._decode_kept("_gps_frame")
+
+    def _decode_kept(self, attr: str):
+        frame = getattr(self, attr)
+        if frame is None or not isinstance(frame, (bytes, bytearray)):
+            return frame
+        try:
+            msg = self.mav.decode(bytearray(frame))
+        except Exception:  # a frame that fails its CRC is bad data, not a crash
+            self.bad_frames += 1
+            msg = None
+        setattr(self, attr, msg)
+        return msg
 
     def connect(self, timeout_s: float = 0.5) -> bool:
         """One attempt; True when connected."""
@@ -31,6 +68,7 @@ class SimLink:
         s.settimeout(None)
         self.sock = s
         self.mav = new_mavlink(self.mav.srcSystem, self.mav.srcComponent)  # no half frame from a past link
+        self._pending.clear()
         return True
 
     def close(self) -> None:
@@ -54,18 +92,41 @@ class SimLink:
             raise SimLinkClosed(str(e)) from None
         if not data:
             raise SimLinkClosed("the simulator closed the connection")
+        return self._frames(data)
+
+    def _frames(self, data: bytes) -> list:
         out = []
-        for msg in self.mav.parse_buffer(data) or ():
-            kind = msg.get_type()
-            if kind == "ODOMETRY":
-                out.append((msg.time_usec, decode_state(msg)))
-            elif kind == "HIL_SENSOR":
-                self.sensor = msg
-            elif kind == "HIL_GPS":
-                self.gps = msg
-            elif kind == "BAD_DATA":
-                self.bad_frames += 1
+        buf = self._pending
+        buf += data
+        while len(buf) >= _HEADER:
+            if buf[0] != _STX2:  # not a frame boundary: let pymavlink resynchronise on the rest
+                for msg in self.mav.parse_buffer(bytes(buf)) or ():
+                    self._take(msg, out)
+                buf.clear()
+                break
+            size = _HEADER + buf[1] + 2 + (13 if buf[2] & 1 else 0)
+            if len(buf) < size:
+                break  # the rest of this frame is still on its way
+            frame = bytes(buf[:size])
+            del buf[:size]
+            msgid = frame[7] | frame[8] << 8 | frame[9] << 16
+            if msgid == _HIL_SENSOR:
+                self._sensor_frame = frame
+            elif msgid == _HIL_GPS:
+                self._gps_frame = frame
+            else:
+                try:
+                    self._take(self.mav.decode(bytearray(frame)), out)
+                except Exception:
+                    self.bad_frames += 1
         return out
+
+    def _take(self, msg, out: list) -> None:
+        kind = msg.get_type()
+        if kind == "ODOMETRY":
+            out.append((msg.time_usec, decode_state(msg)))
+        elif kind == "BAD_DATA":
+            self.bad_frames += 1
 
     def _spin_recv(self, timeout_s: float) -> bytes:
         self.sock.settimeout(0.0)

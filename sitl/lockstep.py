@@ -7,10 +7,10 @@ frame lost to garbage on the link must not deadlock both ends; the core answers 
 and a stall longer than stall_timeout_s is reported once. Answers for other ticks, other message types,
 bad frames and second clients are counted and ignored.
 
-The state goes first, in a write of its own: the core's tick needs only it, so the core computes its
-answer while the simulator is still encoding the sensors (overlap that pays when the two processes have
-a CPU each). With `busy_poll` the simulator spins on a non-blocking socket instead of sleeping in recv:
-on split CPUs that saves the ≈ 30 µs wake-up of a halted vCPU each way, at the price of a full CPU.
+The state goes first. With `busy_poll` (each process on a CPU of its own) it goes in a write of its own:
+the core computes its answer while the simulator is still encoding the sensors, and the simulator spins
+on a non-blocking socket instead of sleeping in recv, which saves the ≈ 30 µs wake-up of a halted vCPU
+each way at the price of a full CPU. Without it, one write carries the whole tick.
 """
 
 from __future__ import annotations
@@ -235,10 +235,14 @@ class LockstepServer:
                 while self.max_ticks is None or k < self.max_ticks:
                     state = self.state_message()
                     try:
-                        sock.sendall(state)
-                        sensors = self.sensor_messages(k)
-                        sock.sendall(sensors)
-                        payload = state + sensors
+                        if self.busy_poll:  # the core starts its tick while the sensors are encoded
+                            sock.sendall(state)
+                            sensors = self.sensor_messages(k)
+                            sock.sendall(sensors)
+                            payload = state + sensors
+                        else:  # sharing a CPU there is no overlap to win: one write, one wake-up
+                            payload = state + self.sensor_messages(k)
+                            sock.sendall(payload)
                     except OSError:
                         commands = None
                     else:

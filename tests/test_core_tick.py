@@ -1,0 +1,91 @@
+"""The flight core's tick (flightcore/core.py) on its own: order, guards and what it never sends."""
+
+import math
+
+import pytest
+
+from flightmath.airframe import Airframe
+from flightmath.hil import command_to_squared_speed
+from flightcore.controllers.presets import GAIN_SETS
+from flightcore.core import COMMANDER_DIVISOR, FlightCore
+from flightcore.hover import HoverCommander, IdleCommander
+from flightcore.mixer import Mixer
+
+AF = Airframe()
+AT_REST = (0.0,) * 12
+
+
+def core(commander=None, config="realistic", controller="ntsmc"):
+    return FlightCore(controller, GAIN_SETS[config], AF, commander or HoverCommander(2.0),
+                      thrust_reversible=config == "paper")
+
+
+def test_disarmed_means_motors_stopped():
+    c = core(IdleCommander())
+    for k in range(50):
+        assert c.tick(k * 1000, AT_REST) == (0.0, 0.0, 0.0, 0.0)
+    assert not c.armed
+
+
+def test_hover_commander_arms_and_climbs():
+    c = core()
+    u = c.tick(0, AT_REST)
+    assert c.armed and all(0.0 < x <= 1.0 for x in u)
+    thrust = sum(AF.thrust_coeff * (x * AF.omega_max_radps) ** 2 for x in u)
+    assert thrust > 0.5 * AF.mass_kg * AF.gravity_mps2  # it pushes up from the first tick
+
+
+def test_changes_apply_only_at_a_tick_boundary():
+    c = core()
+    c.tick(0, AT_REST)
+    seen = []
+    c.request(lambda core_: seen.append(core_.ticks))
+    c.request(lambda core_: core_.set_controller("fosmc"))
+    assert seen == [] and c.controller_name == "ntsmc"  # nothing happens between ticks by itself
+    c.tick(1000, AT_REST)
+    assert seen == [1] and c.controller_name == "fosmc"  # applied before tick 1 ran
+
+
+def test_non_finite_output_is_never_sent():
+    c = core()
+    good = c.tick(0, AT_REST)
+    nan_state = (float("nan"),) + AT_REST[1:]
+    bad = c.tick(1000, nan_state)
+    assert all(math.isfinite(x) for x in bad)
+    assert bad == good and c.nonfinite == 1
+    assert all(math.isfinite(x) for x in c.tick(2000, AT_REST))  # and it recovers
+
+
+def test_time_going_back_resets_the_core():
+    c = core()
+    for k in range(30):
+        c.tick(k * 1000, AT_REST)
+    c.tick(5000, AT_REST)  # a restarted simulator
+    assert c.last_t_us == 5000
+    assert c.armed  # the hover commander re-arms from its new start
+
+
+def test_commander_runs_on_integer_divisor():
+    calls = []
+
+    class Counting(IdleCommander):
+        def update(self, t_s, state):
+            calls.append(t_s)
+
+    c = core(Counting())
+    for k in range(100):
+        c.tick(k * 1000, AT_REST)
+    assert len(calls) == 100 // COMMANDER_DIVISOR
+    assert calls[1] - calls[0] == pytest.approx(COMMANDER_DIVISOR * 1e-3)
+
+
+def test_paper_config_commands_carry_any_wrench_exactly():
+    """Signed commands: a wrench that needs a negative Ω² on one rotor round-trips through the wire format."""
+    c = core(config="paper")
+    c.tick(0, AT_REST)
+    m = Mixer(AF)
+    wrench = (1.0, 0.3, -0.2, 0.01)  # needs negative squared speeds
+    commands = c._mix(wrench)
+    sq = [command_to_squared_speed(u, AF.omega_max_radps) for u in commands]
+    assert min(sq) < 0.0
+    assert sq == pytest.approx(list(m.squared_speeds(*wrench)), rel=1e-12)
