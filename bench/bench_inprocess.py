@@ -22,9 +22,9 @@ from flightcore.types import VehicleState
 from flightmath.airframe import Airframe
 from flightstack.experiment.batch import BatchTruth, simulate_batch
 from flightstack.experiment.evaluation import controller_metrics
-from sitl.config import plant_config
 from flightstack.experiment.runner import RunSpec, simulate
 from flightstack.experiment.scenarios import scenario
+from sitl.config import plant_config
 from sitl.disturbances import DisturbanceProfile
 from sitl.dynamics import PlantConstants, make_stepper
 

@@ -13,12 +13,12 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from flightmath.airframe import Airframe
-from flightmath.hil import squared_speed_to_command
 from flightcore.controllers import make_controller
 from flightcore.controllers.gains import GainSet
 from flightcore.mixer import Mixer
 from flightcore.types import VehicleState
+from flightmath.airframe import Airframe
+from flightmath.hil import squared_speed_to_command
 
 COMMANDER_DIVISOR = 20  # 1 kHz / 20 = 50 Hz
 NOMINAL_DT_US = 1000

@@ -299,7 +299,7 @@ class Transition(_Trajectory):
         _set_number(self, "yaw")
 
     @classmethod
-    def at_speed(cls, start, end, t0: float, speed_mps: float, yaw: float = 0.0) -> "Transition":
+    def at_speed(cls, start, end, t0: float, speed_mps: float, yaw: float = 0.0) -> Transition:
         """The transition whose peak speed is `speed_mps` (at least 0.1 s long)."""
         if not (math.isfinite(speed_mps) and speed_mps > 0.0):
             raise ValueError(f"Transition: speed_mps must be > 0, got {speed_mps!r}")

@@ -14,7 +14,7 @@ class Home(NamedTuple):
     alt_m: float  # above mean sea level
 
     @classmethod
-    def parse(cls, text: str) -> "Home":
+    def parse(cls, text: str) -> Home:
         """`LAT,LON,ALT` in degrees and metres, as `--home` takes it."""
         try:
             lat, lon, alt = (float(v) for v in text.split(","))

@@ -124,12 +124,12 @@ def run_sitl(args) -> int:
 
 
 def run_core(args) -> int:
-    from flightmath.airframe import Airframe
     from flightcore.controllers.presets import GAIN_SETS
     from flightcore.core import FlightCore
     from flightcore.hover import HoverCommander, IdleCommander
     from flightcore.loop import CoreLoop
     from flightcore.simlink import SimLink
+    from flightmath.airframe import Airframe
 
     err = _check_common(args, "core")
     if err is None and args.controller not in CONTROLLER_NAMES:

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 from flightcore.controllers import CONTROLLER_NAMES
-from sitl.config import CONFIG_NAMES
 from flightstack.experiment.runner import COLUMNS
 from flightstack.experiment.scenarios import SCENARIO_NAMES
+from sitl.config import CONFIG_NAMES
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SCENARIO_FIGURES = ("path3d.png", "positions.png", "tracking_errors.png", "control_inputs.png", "sliding_variables.png")

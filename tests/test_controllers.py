@@ -37,10 +37,10 @@ from flightcore.trajectories import Hover
 from flightcore.types import Reference, VehicleState
 from flightmath.airframe import Airframe
 from flightstack.experiment.evaluation import controller_metrics, sigma_bounds
-from sitl.config import plant_config
 from flightstack.experiment.results import HGA_TV_DROP
 from flightstack.experiment.runner import RunResult, RunSpec, simulate
 from flightstack.experiment.scenarios import scenario
+from sitl.config import plant_config
 from sitl.disturbances import DisturbanceProfile
 
 AIRFRAME = Airframe()

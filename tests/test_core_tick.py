@@ -4,12 +4,12 @@ import math
 
 import pytest
 
-from flightmath.airframe import Airframe
-from flightmath.hil import command_to_squared_speed
 from flightcore.controllers.presets import GAIN_SETS
 from flightcore.core import COMMANDER_DIVISOR, FlightCore
 from flightcore.hover import HoverCommander, IdleCommander
 from flightcore.mixer import Mixer
+from flightmath.airframe import Airframe
+from flightmath.hil import command_to_squared_speed
 
 AF = Airframe()
 AT_REST = (0.0,) * 12

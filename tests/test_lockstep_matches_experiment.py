@@ -11,10 +11,10 @@ import sys
 import numpy as np
 import pytest
 
-from flightmath.airframe import Airframe
 from flightcore.controllers.presets import GAIN_SETS
 from flightcore.hover import CLIMB_SPEED_MPS
 from flightcore.trajectories import Transition
+from flightmath.airframe import Airframe
 from flightstack.experiment.runner import RunSpec, simulate
 from sitl.config import plant_config
 from sitl.disturbances import DisturbanceProfile

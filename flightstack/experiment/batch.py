@@ -20,8 +20,8 @@ from flightcore.mixer import Mixer
 from flightcore.types import VehicleState
 from flightmath.airframe import Airframe
 from flightmath.ops import ARRAY
-from sitl.config import PlantConfig
 from flightstack.experiment.runner import DIVERGENCE_POS_M, DIVERGENCE_TILT_RAD
+from sitl.config import PlantConfig
 from sitl.disturbances import DisturbanceProfile
 from sitl.dynamics import PlantConstants, ground_contact_array, make_stepper
 from sitl.rotors import RotorBank, rotor_wrench

@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 from flightcore.controllers import CONTROLLER_NAMES
-from sitl.config import CONFIG_NAMES
 from flightstack.experiment.scenarios import SCENARIO_NAMES
+from sitl.config import CONFIG_NAMES
 
 EXPERIMENTS = (*SCENARIO_NAMES, "montecarlo", "all")
 MAX_DURATION_S = 3600.0

@@ -19,10 +19,10 @@ import numpy as np
 from flightcore.controllers.presets import GAIN_SETS
 from flightmath.airframe import Airframe
 from flightstack.experiment.evaluation import scenario_metrics
-from sitl.config import plant_config
 from flightstack.experiment.progress import Progress
 from flightstack.experiment.runner import COLUMNS, RunResult, RunSpec, simulate
 from flightstack.experiment.scenarios import Scenario, scenario
+from sitl.config import plant_config
 
 
 @dataclass

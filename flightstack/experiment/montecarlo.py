@@ -32,8 +32,8 @@ from flightstack.experiment.batch import (
 from flightstack.experiment.driver import make_staging_dir
 from flightstack.experiment.evaluation import CUTOFF_HZ, TRANSIENT_S
 from flightstack.experiment.metrics import channel_metrics, input_metrics, sigma_metrics
-from sitl.config import plant_config
 from flightstack.experiment.scenarios import scenario
+from sitl.config import plant_config
 from sitl.disturbances import DisturbanceProfile
 
 BASE_SCENARIO = "s2"
