@@ -347,7 +347,7 @@ def test_unknown_parameter_is_a_value_error_listing_valid_ones():
 
 
 def test_registry_and_make_trajectory():
-    assert set(TRAJECTORIES) == {"hover", "step", "viviani", "circle", "lemniscate", "helix"}
+    assert set(TRAJECTORIES) == {"hover", "step", "transition", "viviani", "circle", "lemniscate", "helix"}
     assert make_trajectory("Viviani", a=2.0) == Viviani(a=2.0)
     for name, cls in TRAJECTORIES.items():
         assert cls.name == name and isinstance(make_trajectory(name), cls)
@@ -361,3 +361,30 @@ def test_describe_is_json_and_round_trips(traj):
     rebuilt = make_trajectory(**d)
     assert rebuilt == traj
     assert rebuilt.at(1.5) == traj.at(1.5)
+
+
+# --- Transition (take-off, mission legs): a minimum-jerk move with continuous acceleration -------------
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(0.01, 0.99), st.floats(0.5, 10.0))  # inside: at the ends only the jerk jumps (checked below)
+def test_transition_derivatives_match_finite_differences(u, duration):
+    from flightcore.trajectories import Transition
+
+    traj = Transition((1.0, -2.0, 0.5), (4.0, 2.0, 3.0), t0=2.0, duration=duration, yaw=0.3)
+    check_derivatives(traj, 2.0 + u * duration)
+
+
+def test_transition_starts_and_ends_at_rest_with_continuous_acceleration():
+    from flightcore.trajectories import Transition
+
+    traj = Transition.at_speed((0.0, 0.0, 0.0), (0.0, 0.0, 3.0), t0=1.0, speed_mps=1.5)
+    assert traj.duration == pytest.approx(1.875 * 3.0 / 1.5)
+    for t in (0.0, 1.0, 1.0 + traj.duration, 10.0):
+        r = traj.at(t)
+        assert (r.vz_mps, r.az_mps2) == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert traj.at(0.5).z_m == 0.0 and traj.at(10.0).z_m == pytest.approx(3.0)
+    peak = max(traj.at(1.0 + traj.duration * k / 1000).vz_mps for k in range(1001))
+    assert peak == pytest.approx(1.5, rel=1e-4)
+    with pytest.raises(ValueError, match="speed_mps"):
+        Transition.at_speed((0, 0, 0), (0, 0, 1), 0.0, 0.0)
