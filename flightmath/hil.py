@@ -31,6 +31,14 @@ _NAN21 = [float("nan")] * 21
 _ZERO12 = [0.0] * 12
 
 
+def _pack(mav, msg) -> bytes:
+    """Pack with the codec's sequence number and advance it (pack() alone leaves every frame at seq 0,
+    and a receiver could then not count lost frames)."""
+    data = msg.pack(mav)
+    mav.seq = (mav.seq + 1) % 256
+    return data
+
+
 def sim_port(instance: int) -> int:
     return SIM_PORT_BASE + instance
 
@@ -45,10 +53,9 @@ def new_mavlink(system_id: int, component_id: int) -> mavlink.MAVLink:
 def encode_state(mav, t_us: int, m: tuple) -> bytes:
     """ODOMETRY from a measured state (x, y, z, vx, vy, vz, φ, θ, ψ, P, Q, R) in NWU/FLU."""
     q = quat_nwu_to_ned(euler_to_quat(m[6], m[7], m[8]))
-    return mav.odometry_encode(
+    return _pack(mav, mav.odometry_encode(
         t_us, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, m[0], -m[1], -m[2], q,
-        m[3], -m[4], -m[5], m[9], -m[10], -m[11], _NAN21, _NAN21, 0, mavlink.MAV_ESTIMATOR_TYPE_NAIVE,
-        100).pack(mav)
+        m[3], -m[4], -m[5], m[9], -m[10], -m[11], _NAN21, _NAN21, 0, mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100))
 
 
 def decode_state(msg) -> tuple:
@@ -62,26 +69,25 @@ def decode_state(msg) -> tuple:
 def encode_sensor(mav, t_us: int, accel_flu, gyro_flu, pressure_pa: float, mag_flu, altitude_m: float,
                   temperature_c: float = 20.0) -> bytes:
     """HIL_SENSOR in FRD: specific force m/s², rates rad/s, field gauss, pressure hPa."""
-    return mav.hil_sensor_encode(
+    return _pack(mav, mav.hil_sensor_encode(
         t_us, accel_flu[0], -accel_flu[1], -accel_flu[2], gyro_flu[0], -gyro_flu[1], -gyro_flu[2],
-        mag_flu[0], -mag_flu[1], -mag_flu[2], pressure_pa / 100.0, 0.0, altitude_m, temperature_c,
-        0x1FFF).pack(mav)
+        mag_flu[0], -mag_flu[1], -mag_flu[2], pressure_pa / 100.0, 0.0, altitude_m, temperature_c, 0x1FFF))
 
 
 def encode_gps(mav, t_us: int, lat_deg: float, lon_deg: float, alt_m: float, vel_ned: tuple) -> bytes:
     vn, ve, vd = vel_ned
     ground = math.hypot(vn, ve)
-    cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0)) if ground > 0.1 else 65535
-    return mav.hil_gps_encode(
+    cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0)) % 36000 if ground > 0.1 else 65535
+    return _pack(mav, mav.hil_gps_encode(
         t_us, 3, int(round(lat_deg * 1e7)), int(round(lon_deg * 1e7)), int(round(alt_m * 1000.0)), 80, 120,
         min(int(round(ground * 100.0)), 65534), int(round(vn * 100.0)), int(round(ve * 100.0)),
-        int(round(vd * 100.0)), cog % 36000 if cog != 65535 else cog, 12).pack(mav)
+        int(round(vd * 100.0)), cog, 12))
 
 
 def encode_actuators(mav, t_us: int, commands: tuple, armed: bool) -> bytes:
     controls = list(commands) + _ZERO12
     mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
-    return mav.hil_actuator_controls_encode(t_us, controls, mode, LOCKSTEP_FLAG).pack(mav)
+    return _pack(mav, mav.hil_actuator_controls_encode(t_us, controls, mode, LOCKSTEP_FLAG))
 
 
 def command_to_squared_speed(u: float, omega_max: float) -> float:

@@ -17,8 +17,9 @@ from sitl.config import CONFIG_NAMES
 from sitl.disturbances import NAMED_PROFILES
 
 
-class Stop(Exception):
-    """Raised by SIGTERM/SIGINT handlers so blocking waits end at once."""
+class Stop(BaseException):
+    """Raised by SIGTERM/SIGINT handlers so blocking waits end at once. A BaseException, like
+    KeyboardInterrupt: no `except Exception` on the way (a decoder counting bad frames) may swallow it."""
 
 
 def _raise_stop(signum, frame):
@@ -117,9 +118,8 @@ def run_sitl(args) -> int:
         return _fail("sitl", str(e))
     gc.freeze()  # start-up objects out of the collector's way: old-generation passes pause ≈ 1 ms
     try:
-        return server.run()
+        return server.run()  # closes the server on the way out, however it leaves
     except (Stop, Shutdown):
-        server.close()
         return 0
 
 

@@ -61,8 +61,8 @@ class LinkCounters:
         return ", ".join(f"{f.name}={getattr(self, f.name)}" for f in fields(self))
 
 
-class Shutdown(Exception):
-    """Raised from a signal handler to leave a blocking wait at once."""
+class Shutdown(BaseException):
+    """Leaves a blocking wait at once when a stop was asked for (never swallowed by `except Exception`)."""
 
 
 class LockstepServer:
@@ -87,6 +87,7 @@ class LockstepServer:
         self._client_lock = threading.Lock()
         self._client_ready = threading.Event()
         self._stop = threading.Event()
+        self._closed = False
 
     def say(self, text: str) -> None:
         print(f"sitl[{self.instance}]: {text}", file=self.out, flush=True)
@@ -128,6 +129,7 @@ class LockstepServer:
             if self._stop.is_set():
                 raise Shutdown
         self.counters.connects += 1
+        self.mav = new_mavlink(1 + self.instance, 51)  # no half frame left by the last core
         self.say(f"core connected at t = {self.vehicle.t_us / 1e6:.3f} s")
         return self._client
 
@@ -287,8 +289,15 @@ class LockstepServer:
         self._stop.set()
 
     def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
         self._stop.set()
         if self._listener is not None:  # first, so no core can connect while we shut down
+            try:  # wakes the accept thread; close() alone leaves the kernel socket listening
+                self._listener.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
             self._listener.close()
         self._drop_client()
         if self.log is not None:
