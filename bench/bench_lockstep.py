@@ -30,6 +30,33 @@ def fly(speed: float, seconds: float, placement: str, workdir: Path) -> tuple[di
     return json.loads(stats.read_text()), np.load(stats.with_suffix(".periods.npy")), wall
 
 
+def host_baseline(seconds: float) -> np.ndarray:
+    """The same pacing as the simulator (sleep to 200 µs early, then spin) with no work at all: what the
+    host's own stalls do to a 1 kHz loop. Returns the periods in µs."""
+    import os
+
+    os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    n = int(seconds * 1000)
+    stamps = np.empty(n)
+    start = time.perf_counter()
+    for k in range(n):
+        deadline = start + k * 1e-3
+        now = time.perf_counter()
+        if deadline - now > 2e-4:
+            time.sleep(deadline - now - 2e-4)
+        while time.perf_counter() < deadline:
+            pass
+        stamps[k] = time.perf_counter()
+    return np.diff(stamps) * 1e6
+
+
+def jitter_line(periods: np.ndarray) -> str:
+    jitter = np.abs(periods - 1000.0)
+    p50, p99, p999 = np.percentile(jitter, [50, 99, 99.9])
+    return (f"|period − 1 ms| p50 {p50:.0f} / p99 {p99:.0f} / p99.9 {p999:.0f} / max {jitter.max():.0f} µs; "
+            f"periods > 2 ms: {int(np.sum(periods > 2000.0))}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--rtf-seconds", type=float, default=20.0)
@@ -49,14 +76,10 @@ def main() -> None:
         if args.skip_jitter:
             return
         print(f"wall-clock jitter at --speed 1 over {args.jitter_seconds:g} s (target p99 ≤ 150 µs):")
+        print(f"  host baseline (the pacing loop alone, no work): {jitter_line(host_baseline(args.jitter_seconds))}")
         for placement in ("split", "same"):
             s, periods, _ = fly(1.0, args.jitter_seconds, placement, work)
-            jitter = np.abs(periods - 1000.0)
-            p50, p99, p999 = np.percentile(jitter, [50, 99, 99.9])
-            over2 = int(np.sum(periods > 2000.0))
-            print(f"  placement {placement:5s}: |period − 1 ms| p50 {p50:.0f} / p99 {p99:.0f} / p99.9 {p999:.0f} / "
-                  f"max {jitter.max():.0f} µs; periods > 2 ms: {over2}; compute overruns (> 1 ms): "
-                  f"{s['overruns']}")
+            print(f"  placement {placement:5s}: {jitter_line(periods)}; compute overruns (> 1 ms): {s['overruns']}")
 
 
 if __name__ == "__main__":

@@ -176,7 +176,10 @@ class LockstepServer:
                     self.counters.stalls += 1
                     self.say(f"stall: no answer for tick t = {expected_us / 1e6:.3f} s after {waited:.1f} s; "
                              "the vehicle is held and the simulator keeps waiting")
-                sock.sendall(payload)
+                try:
+                    sock.sendall(payload)
+                except OSError:  # the core went away while we waited
+                    return None
                 self.counters.resends += 1
                 continue
             except OSError:

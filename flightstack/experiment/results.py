@@ -252,6 +252,41 @@ def montecarlo_section(d: Path) -> list[str]:
     return lines
 
 
+def gains_section() -> list[str]:
+    """The gains every controller flew with (read from the presets, not typed here) and how they were chosen."""
+    from flightcore.controllers.presets import GAIN_SETS
+
+    def t(v):
+        return "(" + ", ".join(format(x, "g") for x in v) + ")"
+
+    lines = ["## Gains and how the baselines were tuned", "",
+             "Channels are (z, φ, θ, ψ); switching gains in N (z) and N·m (attitude), as the paper writes c2.", "",
+             "| config | NTSMC c1 / c2 / p/q | FOSMC λ / k | SOSMC λ / k1 / k2 | HGA ε / K / T |",
+             "|---|---|---|---|---|"]
+    for name, g in GAIN_SETS.items():
+        lines.append(f"| {name} | {t(g.ntsmc.c1)} / {t(g.ntsmc.c2)} / {g.ntsmc.p}/{g.ntsmc.q} | "
+                     f"{t(g.fosmc.lam)} / {t(g.fosmc.k)} | {t(g.sosmc.lam)} / {t(g.sosmc.k1)} / {t(g.sosmc.k2)} | "
+                     f"{t(g.hga.epsilon)} / {g.hga.gain:g} / {g.hga.time_constant_s:g} s |")
+    pos = GAIN_SETS["paper"].position
+    lines += [
+        "",
+        "Fairness rules: every sliding-mode controller shares the position loop (kp = "
+        f"{pos.kp_xy:g}, kd = {pos.kd_xy:g}, tilt ≤ {math.degrees(pos.tilt_max_rad):.0f}°, attitude references "
+        f"differentiated by a second-order command filter, ωn = {pos.filter_omega_radps:g} rad/s), the same exact "
+        "equivalent control (model inversion), and the same switching amplitude per config (FOSMC k = c2, SOSMC "
+        "k2 = c2), so no controller wins by a larger actuator budget. The remaining slopes (λ for z and attitude, "
+        "and SOSMC's k1/c2) were picked by one grid search on S2, scored by the mean position RMSE (a diverged run "
+        "scores ∞): `python tools/tune_baselines.py paper|realistic`, whose full output is in "
+        "`tools/tuning-*.txt`. In `paper` NTSMC keeps the paper's gains (the claim under test); in `realistic` "
+        "its c1 went through the same grid. `realistic`'s c2 are sized to the rotors (a fraction of the torque and "
+        "thrust in reserve at hover). HGA's boundary ε is chosen to cover the discrete switching band of each "
+        "config (with the paper's c2 = 20 N·m, σφ swings ≈ 0.16 rad from tick to tick, so ε = 0.2 rad). The PX4-style "
+        "baseline flies PX4's default gains (MPC_*, MC_*), outputs scaled by the largest torque the rotors give.",
+        "",
+    ]
+    return lines
+
+
 def config_section(d: Path) -> list[str]:
     config = None
     for sc in ("s1", "s2", "s3", "montecarlo"):
@@ -281,6 +316,7 @@ def write_results_file(dirs: list[Path], output: Path) -> Path:
     ]
     for d in dirs:
         lines += config_section(d)
+    lines += gains_section()
     output.parent.mkdir(parents=True, exist_ok=True)
     tmp = output.with_suffix(output.suffix + ".tmp")
     tmp.write_text("\n".join(lines) + "\n")
