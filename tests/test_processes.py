@@ -10,88 +10,27 @@ No test asserts how fast anything is: deadlines are generous and only bound a wa
 
 from __future__ import annotations
 
-import fcntl
 import os
-import random
 import re
 import signal
-import socket
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from sim_instances import free_instance, wait_for
 
-from flightmath.hil import sim_port
 from sitl.statelog import COLUMNS, read_log
 
 START_S = 30.0  # a subprocess importing numpy and pymavlink on a shared, busy machine
 STOP_S = 20.0  # the launcher's grace is 3 s a child; this only bounds the wait
 RUN_S = 180.0  # a whole `up --speed 0` run
-INSTANCES = range(150, 255)  # other test files use low instances
-# Instances are reserved across processes (two pytest runs at once) with a lock file each, held until the
-# test that took it has ended.
-LOCK_DIR = Path(tempfile.gettempdir()) / "flightstack-test-instances"
-_held: dict[int, object] = {}
 
 
 # --- helpers ---------------------------------------------------------------------------------------
-
-
-def free_instance() -> int:
-    """An instance reserved for this test whose port nobody listens on."""
-    LOCK_DIR.mkdir(exist_ok=True)
-    start = random.randrange(len(INSTANCES))
-    for i in range(len(INSTANCES)):
-        inst = INSTANCES[(start + i) % len(INSTANCES)]
-        if inst in _held:
-            continue
-        f = open(LOCK_DIR / f"{inst}.lock", "a")
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            f.close()
-            continue
-        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", sim_port(inst)))
-        except OSError:
-            f.close()
-            continue
-        finally:
-            s.close()
-        _held[inst] = f
-        return inst
-    raise RuntimeError(f"no free simulator instance in {INSTANCES}")
-
-
-def release_instances() -> None:
-    for f in _held.values():
-        f.close()
-    _held.clear()
-
-
-@pytest.fixture(autouse=True)
-def _instances():
-    """Set up before, torn down after every other fixture of a test: its processes are gone by then."""
-    yield
-    release_instances()
-
-
-def wait_for(predicate, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-        time.sleep(0.02)
 
 
 def pid_gone(pid: int) -> bool:
