@@ -71,7 +71,7 @@ def _fail(prog: str, text: str) -> int:
     return 2
 
 
-def _check_common(args, prog: str) -> str | None:
+def _check_common(args) -> str | None:
     if not 0 <= args.instance <= 255:
         return f"--instance must be in 0 … 255, got {args.instance}"
     if args.config not in CONFIG_NAMES:
@@ -90,7 +90,7 @@ def run_sitl(args) -> int:
     from sitl.statelog import StateLog
     from sitl.vehicle import SimVehicle
 
-    err = _check_common(args, "sitl")
+    err = _check_common(args)
     if err is None and not (math.isfinite(args.speed) and args.speed >= 0):
         err = f"--speed must be ≥ 0 (0 = as fast as possible), got {args.speed}"
     if err is None and args.disturbance not in NAMED_PROFILES:
@@ -131,7 +131,7 @@ def run_core(args) -> int:
     from flightcore.simlink import SimLink
     from flightmath.airframe import Airframe
 
-    err = _check_common(args, "core")
+    err = _check_common(args)
     if err is None and args.controller not in CONTROLLER_NAMES:
         err = f"unknown controller {args.controller!r}; choose one of {', '.join(CONTROLLER_NAMES)}"
     if err is None and args.hover is not None and not (math.isfinite(args.hover) and 0 < args.hover <= 500):
