@@ -1,8 +1,9 @@
 """The core's end of the simulator link: a TCP client that yields each tick's state and sends answers.
 
-Only ODOMETRY is decoded on the tick's critical path. Frames are cut from the byte stream by their MAVLink 2
-header (length byte, signature flag), and HIL_SENSOR / HIL_GPS frames are kept as bytes and decoded by
-pymavlink only when someone reads them: decoding a HIL_SENSOR costs ≈ 8 µs, a tenth of a lockstep tick.
+Only ODOMETRY is decoded on the tick's critical path, by flightmath.hil's fast path (CRC-checked, ≈ 1.5 µs
+against pymavlink's ≈ 10 µs). Frames are cut from the byte stream by their MAVLink 2 header (length byte,
+signature flag); HIL_SENSOR / HIL_GPS frames are kept as bytes and decoded by pymavlink only when someone
+reads them (a HIL_SENSOR decode costs ≈ 8 µs, a tenth of a lockstep tick).
 Anything that does not start with a MAVLink 2 frame marker goes to pymavlink's own resynchronising parser.
 """
 
@@ -13,7 +14,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from flightmath.hil import decode_state, encode_actuators, new_mavlink, sim_port
+from flightmath.hil import BadFrame, decode_state, decode_state_frame, encode_actuators, new_mavlink, sim_port
 
 _STX2 = 0xFD
 _HEADER = 10
@@ -110,7 +111,12 @@ class SimLink:
             frame = bytes(buf[:size])
             del buf[:size]
             msgid = frame[7] | frame[8] << 8 | frame[9] << 16
-            if msgid == _HIL_SENSOR:
+            if msgid == _ODOMETRY:
+                try:
+                    out.append(decode_state_frame(frame))
+                except BadFrame:
+                    self.bad_frames += 1
+            elif msgid == _HIL_SENSOR:
                 self._sensor_frame = frame
             elif msgid == _HIL_GPS:
                 self._gps_frame = frame

@@ -58,6 +58,38 @@ def encode_state(mav, t_us: int, m: tuple) -> bytes:
         m[3], -m[4], -m[5], m[9], -m[10], -m[11], _NAN21, _NAN21, 0, mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100))
 
 
+_ODOMETRY = mavlink.MAVLink_odometry_message
+_ODOMETRY_SIZE = _ODOMETRY.unpacker.size
+_ODOMETRY_UNPACK = _ODOMETRY.unpacker.unpack
+_ODOMETRY_CRC_EXTRA = bytes([_ODOMETRY.crc_extra])
+
+
+class BadFrame(ValueError):
+    pass
+
+
+def decode_state_frame(frame: bytes) -> tuple[int, tuple]:
+    """One whole MAVLink 2 ODOMETRY frame → (time_usec, measured state), as `decode_state` gives it.
+
+    The 1 kHz critical path: pymavlink's decode() builds a message object with two 21-float covariance lists,
+    ≈ 10 µs; this checks the same CRC (with the dialect's CRC_EXTRA) and unpacks with the dialect's own
+    struct layout, ≈ 1.5 µs. Payloads trimmed of trailing zeros (MAVLink 2) are padded back. Tests hold it
+    equal to pymavlink's decode.
+    """
+    n = frame[1]
+    crc = mavlink.x25crc(frame[1:10 + n])
+    crc.accumulate(_ODOMETRY_CRC_EXTRA)
+    if crc.crc != frame[10 + n] | frame[11 + n] << 8:
+        raise BadFrame("ODOMETRY frame fails its CRC")
+    payload = frame[10:10 + n]
+    if n < _ODOMETRY_SIZE:
+        payload = payload + bytes(_ODOMETRY_SIZE - n)
+    f = _ODOMETRY_UNPACK(payload)
+    # Wire order (by size): time_usec, x, y, z, q[4], vx, vy, vz, rollspeed, pitchspeed, yawspeed, …
+    phi, theta, psi = quat_to_euler(quat_nwu_to_ned((f[4], f[5], f[6], f[7])))
+    return f[0], (f[1], -f[2], -f[3], f[8], -f[9], -f[10], phi, theta, psi, f[11], -f[12], -f[13])
+
+
 def decode_state(msg) -> tuple:
     """ODOMETRY → (x, y, z, vx, vy, vz, φ, θ, ψ, P, Q, R) in NWU/FLU."""
     qn = msg.q

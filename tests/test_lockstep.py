@@ -666,18 +666,33 @@ def test_a_new_core_is_not_hurt_by_a_half_frame_left_by_the_last_one(tmp_path):
     sim.stop()
 
 
-def test_a_stop_signal_during_decoding_stops_the_core():
-    frame = encode_state(new_mavlink(1, 51), 1000, (0.0,) * 12)
+@pytest.mark.parametrize("kind", ["state", "other"])
+def test_a_stop_signal_during_decoding_stops_the_core(monkeypatch, kind):
+    """A SIGTERM that lands while the core decodes a frame (the fast state path, or pymavlink's decode for
+    anything else) must stop it, not be counted as a bad frame."""
+    import flightcore.simlink as simlink
+
+    if kind == "state":
+        frame = encode_state(new_mavlink(1, 51), 1000, (0.0,) * 12)
+        real = simlink.decode_state_frame
+        target, name = simlink, "decode_state_frame"
+    else:
+        frame = new_mavlink(1, 51).heartbeat_encode(6, 8, 0, 0, 0).pack(new_mavlink(1, 51))
+        link_probe = SimLink(0)
+        real = link_probe.mav.decode
+        target, name = None, "decode"
     link = SimLink(0)
-    real_decode = link.mav.decode
 
     def decode_while_sigterm_arrives(buf):
-        os.kill(os.getpid(), signal.SIGTERM)  # the handler runs at the next bytecode: inside decode
+        os.kill(os.getpid(), signal.SIGTERM)  # the handler runs at the next bytecode: inside the decoder
         for _ in range(1000):
             pass
-        return real_decode(buf)
+        return real(buf)
 
-    link.mav.decode = decode_while_sigterm_arrives
+    if target is None:
+        link.mav.decode = decode_while_sigterm_arrives
+    else:
+        monkeypatch.setattr(target, name, decode_while_sigterm_arrives)
     old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     install_stop_handlers()
     try:
