@@ -90,6 +90,33 @@ def decode_state_frame(frame: bytes) -> tuple[int, tuple]:
     return f[0], (f[1], -f[2], -f[3], f[8], -f[9], -f[10], phi, theta, psi, f[11], -f[12], -f[13])
 
 
+_ACTUATORS = mavlink.MAVLink_hil_actuator_controls_message
+_ACTUATORS_ID = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
+_ACTUATORS_SIZE = _ACTUATORS.unpacker.size
+_ACTUATORS_UNPACK = _ACTUATORS.unpacker.unpack
+_ACTUATORS_CRC_EXTRA = bytes([_ACTUATORS.crc_extra])
+
+
+def single_actuators_frame(data: bytes) -> tuple[int, tuple] | None:
+    """(time_usec, controls[0:4]) when `data` is exactly one valid, unsigned HIL_ACTUATOR_CONTROLS frame — the
+    simulator's common case each tick (≈ 1.5 µs against pymavlink's ≈ 8 µs); None for anything else, which
+    then takes pymavlink's full, resynchronising parser."""
+    if len(data) < 12 or data[0] != 0xFD or data[2] & 1:
+        return None
+    n = data[1]
+    if len(data) != 12 + n or (data[7] | data[8] << 8 | data[9] << 16) != _ACTUATORS_ID:
+        return None
+    crc = mavlink.x25crc(data[1:10 + n])
+    crc.accumulate(_ACTUATORS_CRC_EXTRA)
+    if crc.crc != data[10 + n] | data[11 + n] << 8:
+        return None
+    payload = data[10:10 + n]
+    if n < _ACTUATORS_SIZE:
+        payload = payload + bytes(_ACTUATORS_SIZE - n)
+    f = _ACTUATORS_UNPACK(payload)
+    return f[0], f[2:2 + MOTORS]  # wire order: time_usec, flags, controls[16], mode
+
+
 def decode_state(msg) -> tuple:
     """ODOMETRY → (x, y, z, vx, vy, vz, φ, θ, ψ, P, Q, R) in NWU/FLU."""
     qn = msg.q

@@ -32,6 +32,7 @@ from flightmath.hil import (
     encode_state,
     new_mavlink,
     sim_port,
+    single_actuators_frame,
 )
 from sitl.dynamics import world_velocity
 from sitl.statelog import StateLog
@@ -205,6 +206,13 @@ class LockstepServer:
 
     def _pick(self, data: bytes, expected_us: int):
         c = self.counters
+        if self.mav.buf_len() == 0:  # nothing half-parsed pending: one clean answer takes the fast path
+            fast = single_actuators_frame(data)
+            if fast is not None:
+                t, u = fast
+                if t == expected_us and all(math.isfinite(x) for x in u):
+                    return tuple(u)
+                # anything unusual is counted by the full parser below
         chosen = None
         for msg in self.mav.parse_buffer(data) or ():
             kind = msg.get_type()

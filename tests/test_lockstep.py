@@ -710,7 +710,9 @@ def test_a_stop_signal_during_decoding_stops_the_simulator(monkeypatch):
     from pymavlink.dialects.v20 import common as mavlink
 
     server = LockstepServer(vehicle(), 0, speed=0.0)
-    answer = encode_actuators(new_mavlink(2, 1), 0, (0.1, 0.1, 0.1, 0.1), False)
+    core_mav = new_mavlink(2, 1)
+    # Two answers in one read: not the single-frame fast path, so pymavlink's parser builds the messages.
+    answer = encode_actuators(core_mav, 0, (0.1, 0.1, 0.1, 0.1), False) * 2
     real_init = mavlink.MAVLink_hil_actuator_controls_message.__init__
 
     def init_while_sigterm_arrives(self, *args, **kwargs):
@@ -723,3 +725,18 @@ def test_a_stop_signal_during_decoding_stops_the_simulator(monkeypatch):
     finally:
         monkeypatch.setattr(mavlink.MAVLink_hil_actuator_controls_message, "__init__", real_init)
     assert server.counters.bad_frames == 0, "the stop request was counted as a bad frame and swallowed"
+
+
+def test_the_simulators_fast_answer_path_agrees_with_the_full_parser():
+    """One clean answer per read takes flightmath.hil's fast path; the same bytes through pymavlink give the
+    same commands, and a broken CRC falls back to the full parser, which counts it."""
+    server = LockstepServer(vehicle(), 0, speed=0.0)
+    core_mav = new_mavlink(2, 1)
+    frame = encode_actuators(core_mav, 7000, (0.11, 0.22, 0.33, 0.44), True)
+    fast = server._pick(frame, 7000)
+    msg = new_mavlink(9, 9).decode(bytearray(frame))
+    assert fast == tuple(msg.controls[:4])
+    broken = bytearray(encode_actuators(core_mav, 8000, (0.1, 0.1, 0.1, 0.1), True))
+    broken[14] ^= 0x01
+    assert server._pick(bytes(broken), 8000) is None
+    assert server.counters.bad_frames == 1, server.counters.summary()
