@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from flightmath.hil import sim_port
 
-PLACEMENTS = ("same", "split", "split-spin", "none")
+PLACEMENTS = ("auto", "same", "split", "split-spin", "none")
 STOP_GRACE_S = 3.0
 
 
@@ -44,13 +44,20 @@ def add_parser(sub) -> None:
     p.add_argument("--config", default="realistic")
     p.add_argument("--disturbance", default="none")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--placement", default="same", choices=PLACEMENTS,
+    p.add_argument("--placement", default="auto", choices=PLACEMENTS,
                    help="CPU placement: same (both on one CPU), split (a CPU each), split-spin (a CPU each, "
-                   "busy-polling: fastest, but takes both CPUs whole), or none (the scheduler decides)")
+                   "busy-polling: fastest, but takes both CPUs whole), none (the scheduler decides), or auto "
+                   "(default: split-spin at --speed 0 when there are two CPUs, same otherwise)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
     p.add_argument("--log", default=None, help="the simulator's ground-truth state log")
     p.add_argument("--stats", default=None, help="the core's tick-timing statistics (JSON), written at exit")
     p.set_defaults(handler=run_up)
+
+
+def resolve_placement(placement: str, speed: float) -> str:
+    if placement != "auto":
+        return placement
+    return "split-spin" if speed == 0 and len(os.sched_getaffinity(0)) > 1 else "same"
 
 
 def _cpus(placement: str) -> tuple[int | None, int | None]:
@@ -64,7 +71,8 @@ def _cpus(placement: str) -> tuple[int | None, int | None]:
 
 def build_children(args) -> list[Child]:
     py = [sys.executable, "-m", "flightstack.cli"]
-    sim_cpu, core_cpu = _cpus(args.placement)
+    placement = resolve_placement(args.placement, args.speed)
+    sim_cpu, core_cpu = _cpus(placement)
     sitl = py + ["sitl", "--instance", str(args.instance), "--speed", str(args.speed), "--config", args.config,
                  "--disturbance", args.disturbance, "--seed", str(args.seed)]
     if args.duration is not None:
@@ -79,7 +87,7 @@ def build_children(args) -> list[Child]:
     if sim_cpu is not None:
         sitl += ["--cpu", str(sim_cpu)]
         core += ["--cpu", str(core_cpu)]
-    if args.placement == "split-spin":
+    if placement == "split-spin":
         sitl.append("--busy-poll")
         core.append("--busy-poll")
     return [Child("sitl", sitl), Child("core", core)]
@@ -139,12 +147,13 @@ def run_up(args) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     launcher.start()
-    sim_cpu, core_cpu = _cpus(args.placement)
+    placement = resolve_placement(args.placement, args.speed)
+    sim_cpu, core_cpu = _cpus(placement)
     launcher.say(f"sitl  pid {children[0].proc.pid}: simulator instance {args.instance} on tcp 127.0.0.1:"
                  f"{sim_port(args.instance)}, speed {args.speed:g}, config {args.config}"
                  + (f", cpu {sim_cpu}" if sim_cpu is not None else ""))
     launcher.say(f"core  pid {children[1].proc.pid}: flight core, controller {args.controller}"
                  + (f", hover at {args.hover:g} m" if args.hover is not None else ", disarmed")
                  + (f", cpu {core_cpu}" if core_cpu is not None else ""))
-    launcher.say("Ctrl-C stops both")
+    launcher.say(f"placement {placement}; Ctrl-C stops both")
     return launcher.watch()
