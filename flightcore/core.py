@@ -87,6 +87,7 @@ class FlightCore:
         if not all(math.isfinite(c) for c in commands):
             self.nonfinite += 1
             self.controller.reset()
+            self._w_g, self._saturated = 0.0, False  # a NaN here would poison the next tick too
             commands = self._last_good
         else:
             self._last_good = commands

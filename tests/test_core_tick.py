@@ -53,7 +53,9 @@ def test_non_finite_output_is_never_sent():
     bad = c.tick(1000, nan_state)
     assert all(math.isfinite(x) for x in bad)
     assert bad == good and c.nonfinite == 1
-    assert all(math.isfinite(x) for x in c.tick(2000, AT_REST))  # and it recovers
+    for k in range(2, 50):  # and it recovers: the next ticks compute finite commands of their own
+        assert all(math.isfinite(x) for x in c.tick(k * 1000, AT_REST))
+    assert c.nonfinite == 1
 
 
 def test_time_going_back_resets_the_core():
