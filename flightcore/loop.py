@@ -92,6 +92,7 @@ class CoreLoop:
                 self._answered_t, self._answer = t_us, commands
                 stats.record(start, perf())
                 self._measured = measured
-            if self.status_period_s and time.perf_counter() >= self._next_status:
-                self._next_status += self.status_period_s
+            now = time.perf_counter()
+            if self.status_period_s and now >= self._next_status:
+                self._next_status = now + self.status_period_s  # no burst of lines after a long wait
                 self.status()

@@ -137,7 +137,36 @@ class Launcher:
                 p.wait()
 
 
+def check_up_args(args) -> str | None:
+    """The children's own checks, made before anything starts (no half-started pair)."""
+    import math
+
+    from flightcore.controllers import CONTROLLER_NAMES
+    from sitl.config import CONFIG_NAMES
+    from sitl.disturbances import NAMED_PROFILES
+
+    if not 0 <= args.instance <= 255:
+        return f"--instance must be in 0 … 255, got {args.instance}"
+    if not (math.isfinite(args.speed) and args.speed >= 0):
+        return f"--speed must be ≥ 0 (0 = as fast as possible), got {args.speed}"
+    if args.controller not in CONTROLLER_NAMES:
+        return f"unknown controller {args.controller!r}; choose one of {', '.join(CONTROLLER_NAMES)}"
+    if args.config not in CONFIG_NAMES:
+        return f"unknown config {args.config!r}; choose one of {', '.join(CONFIG_NAMES)}"
+    if args.disturbance not in NAMED_PROFILES:
+        return f"unknown disturbance {args.disturbance!r}; choose one of {', '.join(NAMED_PROFILES)}"
+    if args.hover is not None and not (math.isfinite(args.hover) and 0 < args.hover <= 500):
+        return f"--hover altitude must be in (0, 500] m, got {args.hover}"
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        return f"--duration must be > 0 s, got {args.duration}"
+    return None
+
+
 def run_up(args) -> int:
+    err = check_up_args(args)
+    if err:
+        print(f"flightstack up: error: {err}", file=sys.stderr)
+        return 2
     children = build_children(args)
     launcher = Launcher(children)
 

@@ -372,3 +372,18 @@ def test_core_exits_3_on_sim_loss_when_asked(spawn):
     assert core.wait(STOP_S) == 3, core.text()
     core.wait_line(r"^core: lost the simulator at t = ")
     assert "Traceback" not in core.text(), core.text()
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["--controller", "bogus"], "choose one of ntsmc"),
+    (["--config", "wild"], "choose one of paper, realistic"),
+    (["--speed", "-1"], "--speed"),
+    (["--hover", "0"], "--hover"),
+    (["--disturbance", "storm"], "choose one of none"),
+])
+def test_up_refuses_bad_arguments_before_starting_anything(argv, words):
+    proc = subprocess.run([sys.executable, "-m", "flightstack.cli", "up", *argv, "--instance", "249"],
+                          capture_output=True, text=True, timeout=START_S)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert words in proc.stderr
+    assert "pid" not in proc.stdout, "a child was started before the arguments were checked"
