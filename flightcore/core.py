@@ -31,6 +31,9 @@ class FlightCore:
         self.controller = make_controller(controller, gains, airframe)
         self.mixer = Mixer(airframe)
         self.commander = commander
+        self.events: deque[str] = deque()  # what the commander did, for the loop to report between ticks
+        if hasattr(commander, "on_event"):
+            commander.on_event = self.events.append
         self.thrust_reversible = thrust_reversible
         self.omega_max = airframe.omega_max_radps
         self.pending: deque = deque()  # callables(core) applied at the next tick boundary

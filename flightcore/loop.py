@@ -92,6 +92,8 @@ class CoreLoop:
                 self._answered_t, self._answer = t_us, commands
                 stats.record(start, perf())
                 self._measured = measured
+                while core.events:  # reported here, between ticks: the tick itself never prints
+                    self.say(core.events.popleft())
             now = time.perf_counter()
             if self.status_period_s and now >= self._next_status:
                 self._next_status = now + self.status_period_s  # no burst of lines after a long wait

@@ -124,9 +124,9 @@ def run_sitl(args) -> int:
 
 
 def run_core(args) -> int:
+    from flightcore.commander import Arm, Commander, Takeoff
     from flightcore.controllers.presets import GAIN_SETS
     from flightcore.core import FlightCore
-    from flightcore.hover import HoverCommander, IdleCommander
     from flightcore.loop import CoreLoop
     from flightcore.simlink import SimLink
     from flightmath.airframe import Airframe
@@ -139,7 +139,8 @@ def run_core(args) -> int:
     if err:
         return _fail("core", err)
     pin_cpu(args.cpu)
-    commander = HoverCommander(args.hover) if args.hover is not None else IdleCommander()
+    # --hover: arm and take off at the first state after every (re)start of the clock, then hold.
+    commander = Commander(start_requests=(Arm(), Takeoff(args.hover)) if args.hover is not None else ())
     core = FlightCore(args.controller, GAIN_SETS[args.config], Airframe(), commander,
                       thrust_reversible=args.config == "paper")
     loop = CoreLoop(core, SimLink(args.instance), args.exit_on_sim_loss, busy_poll=args.busy_poll)

@@ -4,9 +4,9 @@ import math
 
 import pytest
 
+from flightcore.commander import Arm, Commander, Takeoff
 from flightcore.controllers.presets import GAIN_SETS
 from flightcore.core import COMMANDER_DIVISOR, FlightCore
-from flightcore.hover import HoverCommander, IdleCommander
 from flightcore.mixer import Mixer
 from flightmath.airframe import Airframe
 from flightmath.hil import command_to_squared_speed
@@ -15,13 +15,17 @@ AF = Airframe()
 AT_REST = (0.0,) * 12
 
 
+def hover(alt=2.0):
+    return Commander(start_requests=(Arm(), Takeoff(alt)))
+
+
 def core(commander=None, config="realistic", controller="ntsmc"):
-    return FlightCore(controller, GAIN_SETS[config], AF, commander or HoverCommander(2.0),
+    return FlightCore(controller, GAIN_SETS[config], AF, commander or hover(),
                       thrust_reversible=config == "paper")
 
 
 def test_disarmed_means_motors_stopped():
-    c = core(IdleCommander())
+    c = core(Commander())
     for k in range(50):
         assert c.tick(k * 1000, AT_REST) == (0.0, 0.0, 0.0, 0.0)
     assert not c.armed
@@ -70,9 +74,10 @@ def test_time_going_back_resets_the_core():
 def test_commander_runs_on_integer_divisor():
     calls = []
 
-    class Counting(IdleCommander):
+    class Counting(Commander):
         def update(self, t_s, state):
             calls.append(t_s)
+            super().update(t_s, state)
 
     c = core(Counting())
     for k in range(100):

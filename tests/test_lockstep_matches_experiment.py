@@ -11,8 +11,8 @@ import sys
 import numpy as np
 import pytest
 
+from flightcore.commander import FlightSettings
 from flightcore.controllers.presets import GAIN_SETS
-from flightcore.hover import CLIMB_SPEED_MPS
 from flightcore.trajectories import Transition
 from flightmath.airframe import Airframe
 from flightstack.experiment.runner import RunSpec, simulate
@@ -41,7 +41,9 @@ def in_process(config: str):
     first = (0.0,) * 12
     if plant.noise is not None:
         first = StateNoise(plant.noise, np.random.default_rng(SEED)).apply(first)
-    ref = Transition.at_speed(first[:3], (first[0], first[1], 2.0), 0.0, CLIMB_SPEED_MPS, first[8])
+    # The commander takes off from where the vehicle stands (never below the ground) at the climb speed.
+    start = (first[0], first[1], max(first[2], 0.0))
+    ref = Transition.at_speed(start, (first[0], first[1], 2.0), 0.0, FlightSettings().climb_speed_mps, first[8])
     a = Airframe()
     return simulate(RunSpec("ntsmc", GAIN_SETS[config], a, a, ref, (0.0,) * 12, DisturbanceProfile(), plant,
                             SECONDS, seed=SEED))

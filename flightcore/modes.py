@@ -1,0 +1,49 @@
+"""Flight modes and their PX4 encoding (custom_mode = sub_mode << 24 | main_mode << 16), as MAVLink clients
+(QGroundControl, MAVSDK, pymavlink's mode_mapping) expect from a PX4 vehicle."""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class Mode(IntEnum):
+    POSCTL = 1  # position hold: hold where the mode was entered
+    AUTO_TAKEOFF = 2
+    AUTO_LOITER = 3
+    AUTO_MISSION = 4
+    AUTO_RTL = 5
+    AUTO_LAND = 6
+    OFFBOARD = 7
+
+
+# (main mode, sub mode) of PX4's px4_custom_mode.
+PX4_MODES: dict[Mode, tuple[int, int]] = {
+    Mode.POSCTL: (3, 0),
+    Mode.AUTO_TAKEOFF: (4, 2),
+    Mode.AUTO_LOITER: (4, 3),
+    Mode.AUTO_MISSION: (4, 4),
+    Mode.AUTO_RTL: (4, 5),
+    Mode.AUTO_LAND: (4, 6),
+    Mode.OFFBOARD: (6, 0),
+}
+_BY_PX4 = {v: k for k, v in PX4_MODES.items()}
+PX4_NAMES = {Mode.POSCTL: "POSCTL", Mode.AUTO_TAKEOFF: "AUTO.TAKEOFF", Mode.AUTO_LOITER: "AUTO.LOITER",
+             Mode.AUTO_MISSION: "AUTO.MISSION", Mode.AUTO_RTL: "AUTO.RTL", Mode.AUTO_LAND: "AUTO.LAND",
+             Mode.OFFBOARD: "OFFBOARD"}
+
+
+def custom_mode(mode: Mode) -> int:
+    main, sub = PX4_MODES[mode]
+    return sub << 24 | main << 16
+
+
+def mode_from_custom(custom: int) -> Mode | None:
+    """The mode a HEARTBEAT's or SET_MODE's custom_mode names; None if we do not fly it."""
+    return mode_from_px4((custom >> 16) & 0xFF, (custom >> 24) & 0xFF)
+
+
+def mode_from_px4(main: int, sub: int) -> Mode | None:
+    """As DO_SET_MODE gives it (param2 main, param3 sub). AUTO with sub 0 means PX4's AUTO.LOITER."""
+    if main == 4 and sub == 0:
+        return Mode.AUTO_LOITER
+    return _BY_PX4.get((main, sub))
