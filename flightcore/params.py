@@ -6,6 +6,7 @@ sliding-mode gains are ours (NTS_*, FOS_*, SOS_*, HGA_*, POS_*). Gain defaults c
 set (flightcore.controllers.presets), the one a vehicle with rotor limits flies. A set that is out of range,
 of the wrong type, or that makes no controller (p/q outside (1, 2), an even p) keeps the old value and says
 why. The store is written atomically (temporary file + rename) so a crash never leaves half a file.
+The PARAM_* protocol that serves it over MAVLink comes with the vehicle's MAVLink face.
 """
 
 from __future__ import annotations
