@@ -16,8 +16,6 @@ import os
 import re
 import signal
 import socket
-import subprocess
-import sys
 import threading
 import time
 from collections import deque
@@ -25,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_process import START_S
 from sim_instances import INSTANCES, free_instance, wait_for
 
 from flightcore.simlink import SimLink
@@ -37,7 +36,6 @@ from sitl.lockstep import LinkCounters, LockstepServer
 from sitl.statelog import StateLog, read_log
 from sitl.vehicle import SimVehicle
 
-START_S = 30.0  # a subprocess importing numpy and pymavlink on a shared, busy machine
 IO_S = 10.0  # one message round trip, generously
 TICK_US = 1000
 
@@ -51,94 +49,6 @@ def parse_summary(line: str) -> dict[str, int]:
     expected = {f for f in LinkCounters.__dataclass_fields__}
     assert set(counters) == expected, f"summary line lacks counters {expected - set(counters)}: {line!r}"
     return counters
-
-
-class Proc:
-    """`python -m flightstack.cli ARGS` in its own session; stdout and stderr collected line by line."""
-
-    def __init__(self, args: list[str], cwd: Path):
-        self.argv = [sys.executable, "-m", "flightstack.cli", *args]
-        self.popen = subprocess.Popen(self.argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                      text=True, start_new_session=True)
-        self.pid = self.popen.pid
-        self.lines: dict[str, list[str]] = {"out": [], "err": []}
-        self._cond = threading.Condition()
-        self._readers = [threading.Thread(target=self._read, args=(stream, self.lines[name]), daemon=True)
-                         for name, stream in (("out", self.popen.stdout), ("err", self.popen.stderr))]
-        for t in self._readers:
-            t.start()
-
-    def _read(self, stream, lines: list[str]) -> None:
-        for line in stream:
-            with self._cond:
-                lines.append(line.rstrip("\n"))
-                self._cond.notify_all()
-
-    def text(self) -> str:
-        with self._cond:
-            return "\n".join(["$ " + " ".join(self.argv[2:]), "--- stdout", *self.lines["out"],
-                              "--- stderr", *self.lines["err"]])
-
-    def _found(self, pattern: str, stream: str) -> list[str]:
-        """Each match of the pattern in the stream, to the end of its line (two children share a pipe:
-        look for messages, not for whole lines)."""
-        text = "\n".join(self.lines[stream])
-        return [text[m.start():].partition("\n")[0] for m in re.finditer(pattern, text, re.M)]
-
-    def matching(self, pattern: str, stream: str = "err") -> list[str]:
-        with self._cond:
-            return self._found(pattern, stream)
-
-    def wait_line(self, pattern: str, count: int = 1, stream: str = "err", timeout: float = START_S) -> str:
-        """The count-th line matching the pattern, waiting for it."""
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while True:
-                found = self._found(pattern, stream)
-                if len(found) >= count:
-                    return found[count - 1]
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise AssertionError(f"no {count}× line matching {pattern!r} on std{stream} within "
-                                         f"{timeout:g} s:\n{self.text()}")
-                self._cond.wait(min(left, 0.1))
-
-    def wait(self, timeout: float) -> int:
-        try:
-            code = self.popen.wait(timeout)
-        except subprocess.TimeoutExpired:
-            raise AssertionError(f"pid {self.pid} still runs after {timeout:g} s:\n{self.text()}") from None
-        for t in self._readers:
-            t.join(5.0)
-        return code
-
-    def kill(self) -> None:
-        if self.popen.poll() is None:
-            try:
-                os.killpg(self.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        try:
-            self.popen.wait(10.0)
-        except subprocess.TimeoutExpired:
-            pass
-        for stream in (self.popen.stdout, self.popen.stderr):
-            stream.close()
-
-
-@pytest.fixture
-def spawn(tmp_path):
-    """spawn(args) → a running Proc; every one is killed (its whole session) at teardown."""
-    procs: list[Proc] = []
-
-    def start(args: list[str]) -> Proc:
-        p = Proc([str(a) for a in args], tmp_path)
-        procs.append(p)
-        return p
-
-    yield start
-    for p in procs:
-        p.kill()
 
 
 class FakeCore:
