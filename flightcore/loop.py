@@ -15,15 +15,17 @@ from flightcore.simlink import SimLink, SimLinkClosed
 from flightcore.timing import TickStats
 
 EXIT_SIM_LOST = 3
+FACE_DIVISOR = 4  # the MAVLink face is serviced every 4th tick (250 Hz of simulated time)
 STATUS_PERIOD_S = 5.0  # wall-clock seconds between status lines (printed between ticks, never inside one)
 
 
 class CoreLoop:
     def __init__(self, core: FlightCore, link: SimLink, exit_on_sim_loss: bool = False, out=None,
-                 busy_poll: bool = False, status_period_s: float | None = STATUS_PERIOD_S):
+                 busy_poll: bool = False, status_period_s: float | None = STATUS_PERIOD_S, face=None):
         self.core, self.link = core, link
         self.exit_on_sim_loss = exit_on_sim_loss
         self.busy_poll = busy_poll
+        self.face = face
         self.status_period_s = status_period_s
         self._next_status = time.perf_counter() + (status_period_s or 0.0)
         self._measured: tuple | None = None
@@ -93,7 +95,12 @@ class CoreLoop:
                 stats.record(start, perf())
                 self._measured = measured
                 while core.events:  # reported here, between ticks: the tick itself never prints
-                    self.say(core.events.popleft())
+                    event = core.events.popleft()
+                    self.say(event)
+                    if self.face is not None:
+                        self.face.statustext(event)
+                if self.face is not None and core.ticks % FACE_DIVISOR == 0:
+                    self.face.service(t_us, measured)
             now = time.perf_counter()
             if self.status_period_s and now >= self._next_status:
                 self._next_status = now + self.status_period_s  # no burst of lines after a long wait

@@ -98,8 +98,8 @@ _PX4_DEGREES = (("MPC_TILTMAX_AIR", "mpc_tiltmax_air_rad"), ("MC_ROLLRATE_MAX", 
                 ("MC_YAWRATE_MAX", "mc_yawrate_max_rad"))  # degrees in the parameter, radians in the gains
 
 
-def _declare() -> tuple[ParamDef, ...]:
-    g = GAIN_SETS["realistic"]
+def _declare(g: GainSet) -> tuple[ParamDef, ...]:
+    """Every parameter, with the gain defaults of gain set `g`."""
     defs: list[ParamDef] = [
         _int("FS_CTRL", 0, 0, len(CONTROLLER_NAMES) - 1,
              "controller: " + ", ".join(f"{i} {n}" for i, n in enumerate(CONTROLLER_NAMES))),
@@ -154,10 +154,15 @@ def _declare() -> tuple[ParamDef, ...]:
     return tuple(defs)
 
 
-PARAMS: tuple[ParamDef, ...] = _declare()
+# One declaration per gain set: the same names, types and ranges; the gain defaults of that config.
+DECLARATIONS: dict[str, tuple[ParamDef, ...]] = {name: _declare(g) for name, g in GAIN_SETS.items()}
+PARAMS: tuple[ParamDef, ...] = DECLARATIONS["realistic"]
 BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
 if len(BY_NAME) != len(PARAMS):  # pragma: no cover - a declaration mistake
     raise AssertionError("a parameter is declared twice")
+# Parameters that change the controller (applied by rebuilding it at a tick boundary).
+GAIN_PARAMS = frozenset(n for n in BY_NAME if n == "FS_CTRL" or n.startswith(("NTS_", "FOS_", "SOS_", "HGA_", "POS_"))
+                        ) | {name for name, *_ in _PX4} | {name for name, _ in _PX4_DEGREES}
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,28 +175,32 @@ class SetResult:
 class ParamStore:
     """Current values by name, in declaration order (the PARAM_VALUE index)."""
 
-    def __init__(self, path: Path | None = None):
+    def __init__(self, path: Path | None = None, config: str = "realistic"):
+        if config not in DECLARATIONS:
+            raise ValueError(f"unknown config {config!r}; choose one of {', '.join(DECLARATIONS)}")
         self.path = Path(path) if path is not None else None
-        self.values: dict[str, float] = {p.name: p.default for p in PARAMS}
+        self.defs = DECLARATIONS[config]
+        self.by_name = {p.name: p for p in self.defs}
+        self.values: dict[str, float] = {p.name: p.default for p in self.defs}
         self.load_warnings: list[str] = []
         if self.path is not None and self.path.exists():
             self._load()
 
     def __len__(self) -> int:
-        return len(PARAMS)
+        return len(self.defs)
 
     def index(self, name: str) -> int:
-        return list(BY_NAME).index(name)
+        return list(self.by_name).index(name)
 
     def by_index(self, i: int) -> ParamDef:
-        return PARAMS[i]
+        return self.defs[i]
 
     def get(self, name: str) -> float:
         return self.values[name]
 
     def set(self, name: str, value) -> SetResult:
         """Validate and apply one value; refused values leave the store as it was."""
-        d = BY_NAME.get(name)
+        d = self.by_name.get(name)
         if d is None:
             return SetResult(False, math.nan, f"unknown parameter {name!r}")
         old = self.values[name]
@@ -245,7 +254,7 @@ class ParamStore:
 
     def save(self) -> None:
         """Write every value that differs from its default, atomically."""
-        changed = {n: v for n, v in self.values.items() if v != BY_NAME[n].default}
+        changed = {n: v for n, v in self.values.items() if v != self.by_name[n].default}
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=".params-", dir=self.path.parent)
         with os.fdopen(fd, "w") as f:

@@ -51,6 +51,7 @@ def add_parser(sub) -> None:
     p.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
     p.add_argument("--log", default=None, help="the simulator's ground-truth state log")
     p.add_argument("--stats", default=None, help="the core's tick-timing statistics (JSON), written at exit")
+    p.add_argument("--params", default=None, help="the core's parameter file (default: one per instance)")
     p.set_defaults(handler=run_up)
 
 
@@ -84,6 +85,8 @@ def build_children(args) -> list[Child]:
         core += ["--hover", str(args.hover)]
     if args.stats:
         core += ["--stats", args.stats]
+    if args.params:
+        core += ["--params", str(args.params)]
     if sim_cpu is not None:
         sitl += ["--cpu", str(sim_cpu)]
         core += ["--cpu", str(core_cpu)]

@@ -61,9 +61,17 @@ def add_parsers(sub) -> None:
     c.add_argument("--exit-on-sim-loss", action="store_true",
                    help="exit (code 3) when the simulator goes away, instead of waiting for it")
     c.add_argument("--stats", type=Path, default=None, help="write tick-timing statistics (JSON) here at exit")
+    c.add_argument("--params", type=Path, default=None,
+                   help="parameter file (default: $XDG_DATA_HOME/flightstack/instance-I/params.json)")
+    c.add_argument("--no-mavlink", action="store_true", help="no MAVLink links (GCS 18570 + I, API 14580 + I)")
     c.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
     c.add_argument("--busy-poll", action="store_true", help="spin on the socket instead of sleeping (a CPU each)")
     c.set_defaults(handler=run_core)
+
+
+def default_params_path(instance: int) -> Path:
+    base = Path(os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share")
+    return base / "flightstack" / f"instance-{instance}" / "params.json"
 
 
 def _fail(prog: str, text: str) -> int:
@@ -138,12 +146,25 @@ def run_core(args) -> int:
         err = f"--hover altitude must be in (0, 500] m, got {args.hover}"
     if err:
         return _fail("core", err)
+    from flightcore.mavlink_face import MavlinkFace
+    from flightcore.params import ParamStore
+    from flightmath.geo import DEFAULT_HOME
+
     pin_cpu(args.cpu)
+    params = ParamStore(args.params or default_params_path(args.instance), args.config)
+    for warning in params.load_warnings:
+        print(f"core: {warning}", file=sys.stderr)
     # --hover: arm and take off at the first state after every (re)start of the clock, then hold.
     commander = Commander(start_requests=(Arm(), Takeoff(args.hover)) if args.hover is not None else ())
     core = FlightCore(args.controller, GAIN_SETS[args.config], Airframe(), commander,
                       thrust_reversible=args.config == "paper")
-    loop = CoreLoop(core, SimLink(args.instance), args.exit_on_sim_loss, busy_poll=args.busy_poll)
+    face = None
+    if not args.no_mavlink:
+        try:
+            face = MavlinkFace(args.instance, core, params, DEFAULT_HOME)
+        except OSError as e:
+            return _fail("core", str(e))
+    loop = CoreLoop(core, SimLink(args.instance), args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face)
     install_stop_handlers()
     gc.freeze()
     code = 0
@@ -153,6 +174,8 @@ def run_core(args) -> int:
         pass
     finally:
         loop.link.close()
+        if face is not None:
+            face.close()
         loop.say(f"stopped; {loop.stats.text()}; non-finite outputs {core.nonfinite}")
         if args.stats:
             summary = {**loop.stats.summary(), "nonfinite_outputs": core.nonfinite}

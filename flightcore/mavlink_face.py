@@ -1,0 +1,279 @@
+"""The vehicle's MAVLink face, as PX4 shows it (first part: identity, telemetry, commands, parameters).
+
+Two UDP links as PX4 has them: the GCS link from local 18570 + I to 127.0.0.1:14550 and the API link from
+local 14580 + I to 127.0.0.1:14540 + I, each answering whoever speaks to it; sysid 1 + I, compid 1. The core
+loop calls `service` between ticks (never inside one); every period and timestamp is on the simulator's
+clock. Still to come (issue 4): missions, offboard, failsafes, logs, the battery.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightcore.commander import Arm, Disarm, SetMode, Takeoff
+from flightcore.mavlink_link import UdpLink
+from flightcore.modes import Mode, custom_mode, mode_from_custom, mode_from_px4
+from flightcore.params import GAIN_PARAMS, ParamStore, ParamType
+from flightmath.frames import euler_nwu_to_ned, euler_to_quat, quat_nwu_to_ned, wrap_pi
+from flightmath.geo import Home, ned_to_geodetic
+
+M = mavlink
+FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: arm or disarm whatever the checks say
+# PX4's base_mode per main mode: CUSTOM | STABILIZE | GUIDED | AUTO for auto modes, | MANUAL_INPUT for POSCTL.
+_BASE_AUTO, _BASE_POSCTL = 29, 81
+_SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+            | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS
+            | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+            | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+            | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+            | M.MAV_SYS_STATUS_PREARM_CHECK)
+CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
+# Default stream rates (Hz), PX4-like for a GCS link.
+DEFAULT_RATES_HZ = {
+    "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 2.0, "ATTITUDE": 20.0,
+    "ATTITUDE_QUATERNION": 10.0, "LOCAL_POSITION_NED": 10.0, "GLOBAL_POSITION_INT": 10.0, "GPS_RAW_INT": 5.0,
+    "VFR_HUD": 4.0, "HOME_POSITION": 0.5, "SYSTEM_TIME": 1.0,
+}
+MSG_IDS = {name: getattr(M, f"MAVLINK_MSG_ID_{name}") for name in (*DEFAULT_RATES_HZ, "AUTOPILOT_VERSION")}
+NAMES_BY_ID = {v: k for k, v in MSG_IDS.items()}
+
+
+def param_wire_value(value, ptype: ParamType) -> float:
+    """INT32 parameters travel bytewise in PARAM_VALUE's float field, as PX4 sends them."""
+    if ptype is ParamType.INT32:
+        return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+    return float(value)
+
+
+def param_from_wire(value: float, wire_type: int, ptype: ParamType) -> float:
+    """A PARAM_SET value: bytewise when the sender says INT32, a plain cast otherwise (pymavlink, MAVProxy)."""
+    if ptype is ParamType.INT32 and wire_type in (M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_UINT32):
+        return float(struct.unpack("<i", struct.pack("<f", value))[0])
+    return value
+
+
+class MavlinkFace:
+    def __init__(self, instance: int, core, params: ParamStore, home: Home, host: str = "127.0.0.1"):
+        self.sysid = 1 + instance
+        self.core, self.params, self.home = core, params, home
+        self.links = [UdpLink("gcs", 18570 + instance, ("127.0.0.1", 14550), self.sysid, host),
+                      UdpLink("api", 14580 + instance, ("127.0.0.1", 14540 + instance), self.sysid, host)]
+        self.interval_us = {name: int(1e6 / hz) for name, hz in DEFAULT_RATES_HZ.items()}
+        self._due: dict[str, int] = {}
+        self.apply_settings()
+        self._t_us = 0
+        self._m: tuple | None = None
+        self.rejected = 0  # commands and messages refused (wrong target, bad fields)
+
+    def close(self) -> None:
+        for link in self.links:
+            link.close()
+
+    # --- between ticks ----------------------------------------------------------------------------
+
+    def service(self, t_us: int, measured: tuple) -> None:
+        if t_us < self._t_us:  # a restarted simulator: streams start again
+            self._due.clear()
+        self._t_us, self._m = t_us, measured
+        for link in self.links:
+            for msg in link.receive():
+                self.handle(link, msg)
+        for name, interval in self.interval_us.items():
+            if interval > 0 and t_us >= self._due.get(name, 0):
+                self._due[name] = t_us + interval
+                built = self.build(name)
+                if built is not None:
+                    for link in self.links:
+                        link.send(built)
+
+    def statustext(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
+        msg = self.links[0].mav.statustext_encode(severity, text.encode()[:50])
+        for link in self.links:
+            link.send(msg)
+
+    # --- telemetry ---------------------------------------------------------------------------------
+
+    def build(self, name: str):
+        m, t_us = self._m, self._t_us
+        mav = self.links[0].mav
+        boot_ms = t_us // 1000
+        status = self.core.commander.status
+        if name == "HEARTBEAT":
+            base = (_BASE_POSCTL if status.mode is Mode.POSCTL else _BASE_AUTO)
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED if status.armed else 0
+            state = M.MAV_STATE_ACTIVE if status.armed else M.MAV_STATE_STANDBY
+            return mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, custom_mode(status.mode),
+                                        state, 3)
+        if name == "AUTOPILOT_VERSION":
+            return mav.autopilot_version_encode(CAPABILITIES, 1 << 24 | 14 << 16, 0, 0, 0, [0] * 8, [0] * 8,
+                                                [0] * 8, 0, 0, self.sysid)
+        if name == "SYS_STATUS":
+            return mav.sys_status_encode(_SENSORS, _SENSORS, _SENSORS, 0, 16800, -1, -1, 0, 0, 0, 0, 0, 0)
+        if name == "SYSTEM_TIME":
+            return mav.system_time_encode(int(time.time() * 1e6), boot_ms)
+        if name == "HOME_POSITION":
+            h = self.home
+            return mav.home_position_encode(int(h.lat_deg * 1e7), int(h.lon_deg * 1e7), int(h.alt_m * 1000), 0.0,
+                                            0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us)
+        if m is None:
+            return None
+        n, e, d = m[0], -m[1], -m[2]
+        vn, ve, vd = m[3], -m[4], -m[5]
+        if name == "EXTENDED_SYS_STATE":
+            landed = (M.MAV_LANDED_STATE_ON_GROUND if status.landed else
+                      M.MAV_LANDED_STATE_TAKEOFF if status.mode is Mode.AUTO_TAKEOFF else
+                      M.MAV_LANDED_STATE_LANDING if status.mode is Mode.AUTO_LAND else M.MAV_LANDED_STATE_IN_AIR)
+            return mav.extended_sys_state_encode(M.MAV_VTOL_STATE_MC, landed)
+        roll, pitch, yaw = euler_nwu_to_ned(m[6], m[7], m[8])
+        p, q, r = m[9], -m[10], -m[11]
+        if name == "ATTITUDE":
+            return mav.attitude_encode(boot_ms, roll, pitch, yaw, p, q, r)
+        if name == "ATTITUDE_QUATERNION":
+            qn = quat_nwu_to_ned(euler_to_quat(m[6], m[7], m[8]))
+            return mav.attitude_quaternion_encode(boot_ms, *qn, p, q, r)
+        if name == "LOCAL_POSITION_NED":
+            return mav.local_position_ned_encode(boot_ms, n, e, d, vn, ve, vd)
+        lat, lon, alt = ned_to_geodetic(self.home, n, e, d)
+        heading = int(round(math.degrees(wrap_pi(yaw)) % 360.0 * 100)) % 36000
+        if name == "GLOBAL_POSITION_INT":
+            return mav.global_position_int_encode(boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
+                                                  int(round(alt * 1000)), int(round(-d * 1000)),
+                                                  int(round(vn * 100)), int(round(ve * 100)), int(round(vd * 100)),
+                                                  heading)
+        ground = math.hypot(vn, ve)
+        if name == "GPS_RAW_INT":
+            cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000 if ground > 0.1 else 65535
+            return mav.gps_raw_int_encode(t_us, 3, int(round(lat * 1e7)), int(round(lon * 1e7)),
+                                          int(round(alt * 1000)), 80, 120, int(round(ground * 100)), cog, 12)
+        if name == "VFR_HUD":
+            u = self.core.commands
+            throttle = int(round(100 * sum(c * c for c in u) / 4)) if status.armed else 0
+            return mav.vfr_hud_encode(ground, ground, heading // 100, throttle, alt, -vd)
+        return None
+
+    # --- what clients ask ---------------------------------------------------------------------------
+
+    def _for_us(self, msg) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        ok = ts in (0, self.sysid) and tc in (0, 1)
+        if not ok:
+            self.rejected += 1
+        return ok
+
+    def handle(self, link: UdpLink, msg) -> None:
+        kind = msg.get_type()
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            if self._for_us(msg):
+                result, reason = self.command(msg, kind == "COMMAND_INT")
+                link.send(link.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(),
+                                                      msg.get_srcComponent()))
+                if reason and result != M.MAV_RESULT_ACCEPTED:
+                    self.statustext(reason, M.MAV_SEVERITY_WARNING)
+        elif kind == "SET_MODE":
+            if msg.target_system in (0, self.sysid):
+                mode = mode_from_custom(msg.custom_mode)
+                if mode is None:
+                    self.statustext(f"mode {msg.custom_mode:#x} not supported", M.MAV_SEVERITY_WARNING)
+                else:
+                    self.core.commander.handle(SetMode(mode))
+        elif kind == "PARAM_REQUEST_LIST":
+            if self._for_us(msg):
+                for i in range(len(self.params)):
+                    link.send(self.param_value(i))
+        elif kind == "PARAM_REQUEST_READ":
+            if self._for_us(msg):
+                i = msg.param_index if msg.param_index >= 0 else self._index(msg.param_id)
+                if i is not None and 0 <= i < len(self.params):
+                    link.send(self.param_value(i))
+        elif kind == "PARAM_SET":
+            if self._for_us(msg):
+                self.param_set(link, msg)
+
+    def command(self, msg, is_int: bool) -> tuple[int, str]:
+        c = msg.command
+        p = (msg.param1, msg.param2, msg.param3, msg.param4,
+             msg.x if is_int else msg.param5, msg.y if is_int else msg.param6, msg.z if is_int else msg.param7)
+        commander = self.core.commander
+        if c == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            force = int(p[1]) == FORCE_MAGIC if math.isfinite(p[1]) else False
+            req = Arm(force) if p[0] == 1 else Disarm(force) if p[0] == 0 else None
+            if req is None:
+                return M.MAV_RESULT_DENIED, f"arm/disarm: param1 must be 0 or 1, got {p[0]}"
+            return self._decided(commander.handle(req))
+        if c == M.MAV_CMD_NAV_TAKEOFF:
+            alt = p[6] - self.home.alt_m if math.isfinite(p[6]) else self.params.get("MIS_TAKEOFF_ALT")
+            return self._decided(commander.handle(Takeoff(alt)))
+        if c == M.MAV_CMD_NAV_LAND:
+            return self._decided(commander.handle(SetMode(Mode.AUTO_LAND)))
+        if c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return self._decided(commander.handle(SetMode(Mode.AUTO_RTL)))
+        if c == M.MAV_CMD_MISSION_START:
+            return self._decided(commander.handle(SetMode(Mode.AUTO_MISSION)))
+        if c == M.MAV_CMD_DO_SET_MODE:
+            mode = mode_from_px4(int(p[1]), int(p[2])) if math.isfinite(p[1]) and math.isfinite(p[2]) else None
+            if mode is None:
+                return M.MAV_RESULT_DENIED, f"mode {p[1]:g}/{p[2]:g} is not flown by this vehicle"
+            return self._decided(commander.handle(SetMode(mode)))
+        if c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            name = NAMES_BY_ID.get(int(p[0])) if math.isfinite(p[0]) else None
+            if name is None or name == "AUTOPILOT_VERSION":
+                return M.MAV_RESULT_DENIED, f"message {p[0]:g} cannot be streamed"
+            us = p[1]
+            self.interval_us[name] = (int(1e6 / DEFAULT_RATES_HZ[name]) if us == 0 else -1 if us < 0 else int(us))
+            return M.MAV_RESULT_ACCEPTED, ""
+        if c in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            name = "AUTOPILOT_VERSION" if c != M.MAV_CMD_REQUEST_MESSAGE else \
+                NAMES_BY_ID.get(int(p[0])) if math.isfinite(p[0]) else None
+            built = self.build(name) if name else None
+            if built is None:
+                return M.MAV_RESULT_DENIED, f"message {p[0]:g} is not available"
+            for link in self.links:
+                link.send(built)
+            return M.MAV_RESULT_ACCEPTED, ""
+        return M.MAV_RESULT_UNSUPPORTED, ""
+
+    def _decided(self, d) -> tuple[int, str]:
+        return (M.MAV_RESULT_ACCEPTED if d.accepted else M.MAV_RESULT_DENIED), d.reason
+
+    # --- parameters ---------------------------------------------------------------------------------
+
+    def _index(self, param_id) -> int | None:
+        name = param_id.decode() if isinstance(param_id, bytes) else str(param_id)
+        name = name.rstrip("\x00")
+        return self.params.index(name) if name in self.params.by_name else None
+
+    def param_value(self, i: int):
+        d = self.params.by_index(i)
+        wire = M.MAV_PARAM_TYPE_INT32 if d.type is ParamType.INT32 else M.MAV_PARAM_TYPE_REAL32
+        return self.links[0].mav.param_value_encode(d.name.encode(), param_wire_value(self.params.get(d.name), d.type),
+                                                    wire, len(self.params), i)
+
+    def param_set(self, link: UdpLink, msg) -> None:
+        i = self._index(msg.param_id)
+        if i is None:
+            self.statustext(f"unknown parameter {msg.param_id}", M.MAV_SEVERITY_WARNING)
+            return
+        d = self.params.by_index(i)
+        result = self.params.set(d.name, param_from_wire(msg.param_value, msg.param_type, d.type))
+        link.send(self.param_value(i))  # the value now in force, accepted or not
+        if not result.accepted:
+            self.statustext(result.reason, M.MAV_SEVERITY_WARNING)
+        elif d.name in GAIN_PARAMS:
+            store = self.params
+            self.core.request(lambda core: core.set_controller(store.controller, store.gains()))
+        else:
+            self.apply_settings()
+
+    def apply_settings(self) -> None:
+        """The commander flies by these parameters; a change applies from the next decision on."""
+        s, v = self.core.commander.settings, self.params.get
+        s.takeoff_alt_m, s.cruise_speed_mps = v("MIS_TAKEOFF_ALT"), v("MPC_XY_CRUISE")
+        s.land_speed_mps, s.rtl_alt_m = v("MPC_LAND_SPEED"), v("RTL_RETURN_ALT")
+        s.disarm_after_land_s = v("COM_DISARM_LAND")

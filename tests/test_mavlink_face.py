@@ -1,0 +1,128 @@
+"""The vehicle's MAVLink face, first part, with real pymavlink clients over loopback UDP (the API link,
+127.0.0.1:14540 + I, one per test instance so concurrent runs never share a port)."""
+
+import math
+import struct
+import time
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as M
+from sim_instances import free_instance
+
+from flightcore.params import BY_NAME, PARAMS
+
+TIMEOUT_S = 30.0
+
+
+class Vehicle:
+    def __init__(self, spawn, tmp_path, instance=None, params=None):
+        self.instance = free_instance() if instance is None else instance
+        self.params = params or tmp_path / "params.json"
+        self.proc = spawn(["up", "--speed", "1", "--instance", self.instance, "--params", self.params])
+        self.mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + self.instance}", source_system=250)
+        hb = self.mav.wait_heartbeat(timeout=TIMEOUT_S)
+        assert hb is not None, self.proc.text()
+        self.heartbeat = hb
+
+    def recv(self, types, predicate=lambda m: True, timeout=TIMEOUT_S):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            m = self.mav.recv_match(type=types, blocking=True, timeout=0.5)
+            if m is not None and predicate(m):
+                return m
+        raise AssertionError(f"no {types} within {timeout} s:\n{self.proc.text()}")
+
+    def command(self, cmd, *params):
+        p = list(params) + [0.0] * (7 - len(params))
+        self.mav.mav.command_long_send(self.mav.target_system, 1, cmd, 0, *p)
+        return self.recv("COMMAND_ACK", lambda m: m.command == cmd)
+
+    def relative_alt(self) -> float:
+        return self.recv("GLOBAL_POSITION_INT").relative_alt / 1000.0
+
+    def close(self):
+        self.mav.close()
+
+
+@pytest.fixture
+def vehicle(spawn, tmp_path):
+    v = Vehicle(spawn, tmp_path)
+    yield v
+    v.close()
+
+
+def test_identity_is_a_px4_quadrotor(vehicle):
+    hb = vehicle.heartbeat
+    assert (hb.type, hb.autopilot) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4)
+    assert vehicle.mav.target_system == 1 + vehicle.instance
+    assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and not vehicle.mav.motors_armed()
+    assert {"POSCTL", "LOITER", "MISSION", "RTL", "LAND", "OFFBOARD", "TAKEOFF"} <= set(vehicle.mav.mode_mapping())
+    assert vehicle.mav.flightmode == "LOITER"
+    ack = vehicle.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    # It goes out before the ACK; mavutil keeps the last message of each type while it waits.
+    av = vehicle.mav.messages.get("AUTOPILOT_VERSION") or vehicle.recv("AUTOPILOT_VERSION")
+    for cap in ("MISSION_INT", "COMMAND_INT", "SET_POSITION_TARGET_LOCAL_NED", "MAVLINK2"):
+        assert av.capabilities & getattr(M, f"MAV_PROTOCOL_CAPABILITY_{cap}"), cap
+    status = vehicle.recv("SYS_STATUS")
+    assert status.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
+    assert vehicle.recv("EXTENDED_SYS_STATE").landed_state == M.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_every_command_gets_an_ack(vehicle):
+    assert vehicle.command(31999).result == M.MAV_RESULT_UNSUPPORTED  # no such command
+    assert vehicle.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan).result \
+        == M.MAV_RESULT_DENIED  # disarmed
+    text = vehicle.recv("STATUSTEXT", lambda m: "disarmed" in m.text)
+    assert "arm first" in text.text
+    assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 4).result == M.MAV_RESULT_DENIED  # no mission
+    assert vehicle.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 100_000).result \
+        == M.MAV_RESULT_ACCEPTED
+
+
+def test_arm_take_off_land_and_disarm_with_mavutil(vehicle):
+    mav = vehicle.mav
+    mav.arducopter_arm()
+    mav.motors_armed_wait()
+    ack = vehicle.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 2300, timeout=20)  # MIS_TAKEOFF_ALT 2.5 m
+    vehicle.recv("HEARTBEAT", lambda m: mavutil.mode_string_v10(m) == "LOITER", timeout=10)
+    # Disarming in the air is refused, with the reason.
+    assert vehicle.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == M.MAV_RESULT_DENIED
+    vehicle.recv("STATUSTEXT", lambda m: "in the air" in m.text)
+    mav.set_mode("LAND")
+    vehicle.recv("EXTENDED_SYS_STATE", lambda m: m.landed_state == M.MAV_LANDED_STATE_LANDING, timeout=10)
+    vehicle.recv("HEARTBEAT", lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, timeout=20)
+    assert vehicle.relative_alt() < 0.1
+
+
+def test_parameters_list_set_reject_and_persist(spawn, tmp_path):
+    v = Vehicle(spawn, tmp_path)
+    v.mav.mav.param_request_list_send(v.mav.target_system, 1)
+    seen = {}
+    deadline = time.monotonic() + TIMEOUT_S
+    while len(seen) < len(PARAMS) and time.monotonic() < deadline:
+        m = v.mav.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+        if m is not None:
+            assert m.param_count == len(PARAMS)
+            seen[m.param_index] = m.param_id
+    assert len(seen) == len(PARAMS)
+    v.mav.mav.param_set_send(v.mav.target_system, 1, b"MIS_TAKEOFF_ALT", 4.0, M.MAV_PARAM_TYPE_REAL32)
+    assert v.recv("PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT").param_value == pytest.approx(4.0)
+    v.mav.mav.param_set_send(v.mav.target_system, 1, b"MIS_TAKEOFF_ALT", 9999.0, M.MAV_PARAM_TYPE_REAL32)
+    assert v.recv("PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT").param_value == pytest.approx(4.0)
+    assert "outside" in v.recv("STATUSTEXT", lambda m: "MIS_TAKEOFF_ALT" in m.text).text
+    v.mav.mav.param_request_read_send(v.mav.target_system, 1, b"NAV_DLL_ACT", -1)
+    m = v.recv("PARAM_VALUE", lambda m: m.param_id == "NAV_DLL_ACT")
+    assert m.param_type == M.MAV_PARAM_TYPE_INT32
+    # INT32 arrives bytewise in the float field, as PX4 sends it.
+    assert struct.unpack("<i", struct.pack("<f", m.param_value))[0] == BY_NAME["NAV_DLL_ACT"].default
+    v.proc.signal(2)
+    assert v.proc.wait(TIMEOUT_S) == 0
+    v.close()
+    again = Vehicle(spawn, tmp_path, params=v.params)
+    again.mav.mav.param_request_read_send(again.mav.target_system, 1, b"MIS_TAKEOFF_ALT", -1)
+    assert again.recv("PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT").param_value == pytest.approx(4.0)
+    again.close()
