@@ -15,7 +15,7 @@ import time
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightcore.commander import Arm, Disarm, SetMode, Takeoff
-from flightcore.mavlink_link import UdpLink
+from flightcore.mavlink_link import Tlog, UdpLink
 from flightcore.modes import Mode, custom_mode, mode_from_custom, mode_from_px4
 from flightcore.params import GAIN_PARAMS, ParamStore, ParamType
 from flightmath.frames import euler_nwu_to_ned, euler_to_quat, quat_nwu_to_ned, wrap_pi
@@ -59,10 +59,13 @@ def param_from_wire(value: float, wire_type: int, ptype: ParamType) -> float:
 
 
 class MavlinkFace:
-    def __init__(self, instance: int, core, params: ParamStore, home: Home, host: str = "127.0.0.1"):
+    def __init__(self, instance: int, core, params: ParamStore, home: Home, host: str = "127.0.0.1",
+                 tlog_path=None):
+        """`tlog_path`: where the GCS link's traffic is logged (.tlog), or None for no log."""
         self.sysid = 1 + instance
         self.core, self.params, self.home = core, params, home
-        self.links = [UdpLink("gcs", 18570 + instance, ("127.0.0.1", 14550), self.sysid, host),
+        tlog = Tlog(tlog_path) if tlog_path is not None else None
+        self.links = [UdpLink("gcs", 18570 + instance, ("127.0.0.1", 14550), self.sysid, host, tlog),
                       UdpLink("api", 14580 + instance, ("127.0.0.1", 14540 + instance), self.sysid, host)]
         self.interval_us = {name: int(1e6 / hz) for name, hz in DEFAULT_RATES_HZ.items()}
         self._due: dict[str, int] = {}

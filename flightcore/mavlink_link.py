@@ -4,13 +4,38 @@ speaks to it, then answers whoever spoke last. Non-blocking: the core drains it 
 from __future__ import annotations
 
 import socket
+import struct
+import time
 
 from flightmath.hil import new_mavlink
 
 
+class Tlog:
+    """The .tlog format pymavlink's mavlogdump and MAVProxy read: each frame preceded by the wall-clock time
+    of its passing as a big-endian uint64 of microseconds. Buffered; flushed about once a second."""
+
+    def __init__(self, path):
+        self.path = path
+        self._f = open(path, "ab", buffering=1 << 16)
+        self._last_flush = time.monotonic()
+
+    def write(self, frame: bytes) -> None:
+        self._f.write(struct.pack(">Q", int(time.time() * 1e6)) + frame)
+        now = time.monotonic()
+        if now - self._last_flush > 1.0:
+            self._f.flush()
+            self._last_flush = now
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.close()
+
+
 class UdpLink:
-    def __init__(self, name: str, local_port: int, remote: tuple[str, int], system_id: int, host: str = "127.0.0.1"):
+    def __init__(self, name: str, local_port: int, remote: tuple[str, int], system_id: int, host: str = "127.0.0.1",
+                 tlog: Tlog | None = None):
         self.name = name
+        self.tlog = tlog
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.bind((host, local_port))
@@ -35,6 +60,8 @@ class UdpLink:
             except OSError:  # e.g. ICMP port unreachable from an earlier send: nothing to read
                 return out
             self.remote = addr  # answer whoever spoke to us
+            if self.tlog is not None:
+                self.tlog.write(data)
             for msg in self.mav.parse_buffer(data) or ():
                 if msg.get_type() == "BAD_DATA":
                     self.bad_frames += 1
@@ -45,6 +72,8 @@ class UdpLink:
     def send(self, msg) -> None:
         data = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
+        if self.tlog is not None:
+            self.tlog.write(data)
         try:
             self.sock.sendto(data, self.remote)
         except OSError:  # nobody listening yet: UDP telemetry is fire-and-forget
@@ -52,3 +81,5 @@ class UdpLink:
 
     def close(self) -> None:
         self.sock.close()
+        if self.tlog is not None:
+            self.tlog.close()

@@ -52,6 +52,7 @@ def add_parser(sub) -> None:
     p.add_argument("--log", default=None, help="the simulator's ground-truth state log")
     p.add_argument("--stats", default=None, help="the core's tick-timing statistics (JSON), written at exit")
     p.add_argument("--params", default=None, help="the core's parameter file (default: one per instance)")
+    p.add_argument("--log-dir", default=None, help="where the core writes each run's GCS-link .tlog")
     p.set_defaults(handler=run_up)
 
 
@@ -87,6 +88,8 @@ def build_children(args) -> list[Child]:
         core += ["--stats", args.stats]
     if args.params:
         core += ["--params", str(args.params)]
+    if args.log_dir:
+        core += ["--log-dir", str(args.log_dir)]
     if sim_cpu is not None:
         sitl += ["--cpu", str(sim_cpu)]
         core += ["--cpu", str(core_cpu)]

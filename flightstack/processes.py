@@ -64,14 +64,31 @@ def add_parsers(sub) -> None:
     c.add_argument("--params", type=Path, default=None,
                    help="parameter file (default: $XDG_DATA_HOME/flightstack/instance-I/params.json)")
     c.add_argument("--no-mavlink", action="store_true", help="no MAVLink links (GCS 18570 + I, API 14580 + I)")
+    c.add_argument("--log-dir", type=Path, default=None,
+                   help="where each run's GCS-link .tlog goes (default: $XDG_DATA_HOME/flightstack/instance-I/logs)")
     c.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
     c.add_argument("--busy-poll", action="store_true", help="spin on the socket instead of sleeping (a CPU each)")
     c.set_defaults(handler=run_core)
 
 
-def default_params_path(instance: int) -> Path:
+def instance_dir(instance: int) -> Path:
     base = Path(os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share")
-    return base / "flightstack" / f"instance-{instance}" / "params.json"
+    return base / "flightstack" / f"instance-{instance}"
+
+
+def default_params_path(instance: int) -> Path:
+    return instance_dir(instance) / "params.json"
+
+
+def new_tlog_path(log_dir: Path) -> Path:
+    import time
+
+    log_dir.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
+    path, n = log_dir / f"{stamp}.tlog", 1
+    while path.exists():
+        path, n = log_dir / f"{stamp}_{n}.tlog", n + 1
+    return path
 
 
 def _fail(prog: str, text: str) -> int:
@@ -161,7 +178,10 @@ def run_core(args) -> int:
     face = None
     if not args.no_mavlink:
         try:
-            face = MavlinkFace(args.instance, core, params, DEFAULT_HOME)
+            tlog = new_tlog_path(args.log_dir or instance_dir(args.instance) / "logs")
+            face = MavlinkFace(args.instance, core, params, DEFAULT_HOME, tlog_path=tlog)
+            print(f"core: MAVLink on udp {18570 + args.instance} → 14550 (GCS) and {14580 + args.instance} → "
+                  f"{14540 + args.instance} (API); GCS traffic logged to {tlog}", file=sys.stderr)
         except OSError as e:
             return _fail("core", str(e))
     loop = CoreLoop(core, SimLink(args.instance), args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face)

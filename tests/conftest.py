@@ -1,3 +1,5 @@
+import os
+
 import pytest
 from cli_process import Proc
 from sim_instances import release_instances
@@ -23,3 +25,15 @@ def spawn(tmp_path):
     yield start
     for p in procs:
         p.kill()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _private_data_home(tmp_path_factory):
+    """Parameters and logs that processes under test persist go to a directory of this run, never $HOME."""
+    old = os.environ.get("XDG_DATA_HOME")
+    os.environ["XDG_DATA_HOME"] = str(tmp_path_factory.mktemp("xdg-data"))
+    yield
+    if old is None:
+        os.environ.pop("XDG_DATA_HOME", None)
+    else:
+        os.environ["XDG_DATA_HOME"] = old

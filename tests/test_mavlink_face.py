@@ -19,7 +19,9 @@ class Vehicle:
     def __init__(self, spawn, tmp_path, instance=None, params=None):
         self.instance = free_instance() if instance is None else instance
         self.params = params or tmp_path / "params.json"
-        self.proc = spawn(["up", "--speed", "1", "--instance", self.instance, "--params", self.params])
+        self.log_dir = tmp_path / "logs"
+        self.proc = spawn(["up", "--speed", "1", "--instance", self.instance, "--params", self.params,
+                           "--log-dir", self.log_dir])
         self.mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + self.instance}", source_system=250)
         hb = self.mav.wait_heartbeat(timeout=TIMEOUT_S)
         assert hb is not None, self.proc.text()
@@ -126,3 +128,26 @@ def test_parameters_list_set_reject_and_persist(spawn, tmp_path):
     again.mav.mav.param_request_read_send(again.mav.target_system, 1, b"MIS_TAKEOFF_ALT", -1)
     assert again.recv("PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT").param_value == pytest.approx(4.0)
     again.close()
+
+
+def test_every_run_writes_a_tlog_of_the_gcs_link(spawn, tmp_path):
+    v = Vehicle(spawn, tmp_path)
+    v.mav.arducopter_arm()
+    v.mav.motors_armed_wait()
+    v.recv("HEARTBEAT", lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    v.proc.signal(2)
+    assert v.proc.wait(TIMEOUT_S) == 0
+    v.close()
+    (tlog,) = list(v.log_dir.glob("*.tlog"))
+    log = mavutil.mavlink_connection(str(tlog))  # the reader mavlogdump uses
+    kinds, armed, texts, stamps = set(), False, [], []
+    while (m := log.recv_match()) is not None:
+        kinds.add(m.get_type())
+        stamps.append(m._timestamp)
+        if m.get_type() == "HEARTBEAT" and m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED:
+            armed = True
+        if m.get_type() == "STATUSTEXT":
+            texts.append(m.text)
+    assert {"HEARTBEAT", "ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS"} <= kinds
+    assert armed and "armed" in texts
+    assert stamps == sorted(stamps) and abs(stamps[-1] - time.time()) < 120  # wall-clock stamps, in order
