@@ -73,6 +73,8 @@ class MavlinkFace:
         self._t_us = 0
         self._m: tuple | None = None
         self.rejected = 0  # commands and messages refused (wrong target, bad fields)
+        self._gcs_seen_us: int | None = None  # simulated time of the last GCS heartbeat
+        self._link_lost = False
 
     def close(self) -> None:
         for link in self.links:
@@ -87,6 +89,7 @@ class MavlinkFace:
         for link in self.links:
             for msg in link.receive():
                 self.handle(link, msg)
+        self._watch_data_link(t_us)
         for name, interval in self.interval_us.items():
             if interval > 0 and t_us >= self._due.get(name, 0):
                 self._due[name] = t_us + interval
@@ -94,6 +97,29 @@ class MavlinkFace:
                 if built is not None:
                     for link in self.links:
                         link.send(built)
+
+    # Data-link loss failsafe: NAV_DLL_ACT 0 off, 1 hold, 2 return, 3 land — after COM_DL_LOSS_T without a GCS
+    # heartbeat, once a GCS has been seen, while armed; on the simulator's clock.
+    _DLL_ACTIONS = {1: (Mode.AUTO_LOITER, "holding"), 2: (Mode.AUTO_RTL, "returning"), 3: (Mode.AUTO_LAND, "landing")}
+
+    def _watch_data_link(self, t_us: int) -> None:
+        if self._gcs_seen_us is None:
+            return
+        lost = t_us - self._gcs_seen_us > self.params.get("COM_DL_LOSS_T") * 1e6
+        if lost and not self._link_lost:
+            self._link_lost = True
+            action = self._DLL_ACTIONS.get(int(self.params.get("NAV_DLL_ACT")))
+            commander = self.core.commander
+            if action is None or not commander.armed or commander.status.landed:
+                self.statustext("data link lost", M.MAV_SEVERITY_WARNING)
+                return
+            mode, verb = action
+            d = commander.handle(SetMode(mode))
+            self.statustext(f"data link lost: failsafe, {verb}" if d.accepted else
+                            f"data link lost: failsafe refused ({d.reason})", M.MAV_SEVERITY_CRITICAL)
+        elif not lost and self._link_lost:
+            self._link_lost = False
+            self.statustext("data link regained")
 
     def statustext(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
         msg = self.links[0].mav.statustext_encode(severity, text.encode()[:50])
@@ -172,6 +198,10 @@ class MavlinkFace:
 
     def handle(self, link: UdpLink, msg) -> None:
         kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            if msg.type == M.MAV_TYPE_GCS:
+                self._gcs_seen_us = self._t_us
+            return
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             if self._for_us(msg):
                 result, reason = self.command(msg, kind == "COMMAND_INT")

@@ -151,3 +151,30 @@ def test_every_run_writes_a_tlog_of_the_gcs_link(spawn, tmp_path):
     assert {"HEARTBEAT", "ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS"} <= kinds
     assert armed and "armed" in texts
     assert stamps == sorted(stamps) and abs(stamps[-1] - time.time()) < 120  # wall-clock stamps, in order
+
+
+def test_losing_the_gcs_heartbeat_flies_the_data_link_failsafe(vehicle):
+    mav = vehicle.mav
+
+    def beat():
+        mav.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    for name, value in (("COM_DL_LOSS_T", 2.0), ("NAV_DLL_ACT", 3.0)):
+        wire = struct.unpack("<f", struct.pack("<i", int(value)))[0] if name == "NAV_DLL_ACT" else value
+        kind = M.MAV_PARAM_TYPE_INT32 if name == "NAV_DLL_ACT" else M.MAV_PARAM_TYPE_REAL32
+        mav.mav.param_set_send(mav.target_system, 1, name.encode(), wire, kind)
+        vehicle.recv("PARAM_VALUE", lambda m, n=name: m.param_id == n)
+    beat()
+    mav.arducopter_arm()
+    mav.motors_armed_wait()
+    vehicle.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    deadline = time.monotonic() + 20
+    while vehicle.relative_alt() < 2.0:  # keep the link alive while it climbs
+        beat()
+        assert time.monotonic() < deadline, vehicle.proc.text()
+    beat()
+    # Silence: after COM_DL_LOSS_T the vehicle says so and lands (NAV_DLL_ACT 3), on its own.
+    vehicle.recv("STATUSTEXT", lambda m: "data link lost: failsafe, landing" in m.text, timeout=10)
+    vehicle.recv("EXTENDED_SYS_STATE", lambda m: m.landed_state == M.MAV_LANDED_STATE_LANDING, timeout=5)
+    beat()
+    vehicle.recv("STATUSTEXT", lambda m: "data link regained" in m.text, timeout=5)
