@@ -64,6 +64,15 @@ class SetMode:
 
 
 @dataclass(frozen=True, slots=True)
+class Reposition:
+    """Fly to a point (NWU, m) and hold there (DO_REPOSITION); speed None: the cruise speed."""
+
+    point: tuple[float, float, float]
+    yaw_rad: float | None = None
+    speed_mps: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
 class Decision:
     status: Status
     accepted: bool
@@ -126,11 +135,22 @@ def _set_mode(s: Status, r: SetMode, c: Conditions) -> Decision:
     raise AssertionError(m)
 
 
+def _reposition(s: Status, r: Reposition, c: Conditions) -> Decision:
+    if not s.armed or s.landed:
+        return Decision(s, False, "reposition refused: not flying")
+    if not all(math.isfinite(v) for v in r.point) or r.point[2] < 0.0:
+        return Decision(s, False, f"reposition refused: target {r.point} is not a point above the ground")
+    if r.speed_mps is not None and not (math.isfinite(r.speed_mps) and 0.0 < r.speed_mps <= 30.0):
+        return Decision(s, False, f"reposition refused: speed {r.speed_mps} m/s is outside (0, 30]")
+    return Decision(replace(s, mode=Mode.AUTO_LOITER), True, "repositioning", "goto")
+
+
 RULES: dict[type, Callable[[Status, object, Conditions], Decision]] = {
     Arm: _arm,
     Disarm: _disarm,
     Takeoff: _takeoff,
     SetMode: _set_mode,
+    Reposition: _reposition,
 }
 
 
@@ -215,6 +235,10 @@ class Commander:
             self.reference = Transition.at_speed((x, y, z), (x, y, alt), self._t, st.climb_speed_mps, yaw)
         elif action == "hold":
             self.reference = Hover(x, y, z, yaw)
+        elif action == "goto":
+            to_yaw = yaw if request.yaw_rad is None else request.yaw_rad
+            self.reference = Transition.at_speed((x, y, z), request.point, self._t,
+                                                 request.speed_mps or st.cruise_speed_mps, to_yaw)
         elif action == "land":
             # Aim a little under the ground so the touchdown is firm; the land detector ends it.
             self.reference = Transition.at_speed((x, y, z), (x, y, -0.3), self._t, st.land_speed_mps, yaw)

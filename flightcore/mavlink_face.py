@@ -14,12 +14,12 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from flightcore.commander import Arm, Disarm, SetMode, Takeoff
+from flightcore.commander import Arm, Disarm, Reposition, SetMode, Takeoff
 from flightcore.mavlink_link import Tlog, UdpLink
 from flightcore.modes import Mode, custom_mode, mode_from_custom, mode_from_px4
 from flightcore.params import GAIN_PARAMS, ParamStore, ParamType
 from flightmath.frames import euler_nwu_to_ned, euler_to_quat, quat_nwu_to_ned, wrap_pi
-from flightmath.geo import Home, ned_to_geodetic
+from flightmath.geo import Home, geodetic_to_ned, ned_to_geodetic
 
 M = mavlink
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: arm or disarm whatever the checks say
@@ -247,6 +247,24 @@ class MavlinkFace:
             return self._decided(commander.handle(SetMode(Mode.AUTO_LAND)))
         if c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return self._decided(commander.handle(SetMode(Mode.AUTO_RTL)))
+        if c == M.MAV_CMD_DO_REPOSITION:
+            lat, lon = (p[4] / 1e7, p[5] / 1e7) if is_int else (p[4], p[5])
+            if not (math.isfinite(lat) and math.isfinite(lon)):
+                return M.MAV_RESULT_DENIED, "reposition: latitude and longitude are needed"
+            n, e, _ = geodetic_to_ned(self.home, lat, lon, self.home.alt_m)
+            here_z = self._m[2] if self._m is not None else 0.0
+            z = p[6] - self.home.alt_m if math.isfinite(p[6]) else here_z
+            yaw = -p[3] if math.isfinite(p[3]) else None  # NED heading → NWU yaw
+            speed = p[0] if math.isfinite(p[0]) and p[0] > 0 else None
+            return self._decided(commander.handle(Reposition((n, -e, z), yaw, speed)))
+        if c == M.MAV_CMD_DO_CHANGE_SPEED:
+            speed = p[1]
+            if not (math.isfinite(speed) and (speed == -1 or 0.0 < speed <= 20.0)):
+                return M.MAV_RESULT_DENIED, f"change speed: {speed} m/s is outside (0, 20]"
+            if speed > 0:
+                self.params.set("MPC_XY_CRUISE", speed)
+                self.apply_settings()
+            return M.MAV_RESULT_ACCEPTED, ""
         if c == M.MAV_CMD_MISSION_START:
             return self._decided(commander.handle(SetMode(Mode.AUTO_MISSION)))
         if c == M.MAV_CMD_DO_SET_MODE:

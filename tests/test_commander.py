@@ -7,6 +7,7 @@ from flightcore.commander import (
     Commander,
     Conditions,
     Disarm,
+    Reposition,
     SetMode,
     Status,
     Takeoff,
@@ -52,6 +53,10 @@ def test_px4_custom_mode_encoding_round_trips():
     (FLYING, SetMode(Mode.AUTO_RTL), True, "returning"),
     (FLYING, SetMode(Mode.AUTO_LAND), True, "landing"),
     (FLYING, SetMode(Mode.POSCTL), True, "POSCTL"),
+    (FLYING, Reposition((1.0, 2.0, 3.0)), True, "repositioning"),
+    (FLYING, Reposition((1.0, 2.0, -1.0)), False, "above the ground"),
+    (FLYING, Reposition((1.0, 2.0, 3.0), speed_mps=99.0), False, "speed"),
+    (GROUND, Reposition((1.0, 2.0, 3.0)), False, "not flying"),
 ])
 def test_rules(status, request_, accepted, words):
     d = decide(status, request_)

@@ -178,3 +178,23 @@ def test_losing_the_gcs_heartbeat_flies_the_data_link_failsafe(vehicle):
     vehicle.recv("EXTENDED_SYS_STATE", lambda m: m.landed_state == M.MAV_LANDED_STATE_LANDING, timeout=5)
     beat()
     vehicle.recv("STATUSTEXT", lambda m: "data link regained" in m.text, timeout=5)
+
+
+def test_reposition_and_change_speed(vehicle):
+    mav = vehicle.mav
+    mav.arducopter_arm()
+    mav.motors_armed_wait()
+    vehicle.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 2300, timeout=20)
+    assert vehicle.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 3.0, -1).result == M.MAV_RESULT_ACCEPTED
+    assert vehicle.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 500.0, -1).result == M.MAV_RESULT_DENIED
+    home = vehicle.recv("HOME_POSITION")
+    # 4 m east of home, 3 m up (param7 is AMSL).
+    lat = home.latitude / 1e7
+    lon = home.longitude / 1e7 + math.degrees(4.0 / (6371000.0 * math.cos(math.radians(lat))))
+    ack = vehicle.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, lat, lon, home.altitude / 1000 + 3.0)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    pos = vehicle.recv("LOCAL_POSITION_NED", lambda m: abs(m.y - 4.0) < 0.15 and abs(m.z + 3.0) < 0.15, timeout=20)
+    assert abs(pos.x) < 0.2
+    assert vehicle.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, math.nan, math.nan, math.nan).result \
+        == M.MAV_RESULT_DENIED
