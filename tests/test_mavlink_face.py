@@ -198,3 +198,17 @@ def test_reposition_and_change_speed(vehicle):
     assert abs(pos.x) < 0.2
     assert vehicle.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, math.nan, math.nan, math.nan).result \
         == M.MAV_RESULT_DENIED
+
+
+def test_the_take_off_and_land_example_flies(spawn, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    v = Vehicle(spawn, tmp_path)
+    v.close()  # the example opens its own connection on the same port
+    script = Path(__file__).resolve().parent.parent / "examples" / "takeoff_and_land.py"
+    proc = subprocess.run([sys.executable, str(script), "--instance", str(v.instance), "--altitude", "2"],
+                          capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "MAV_RESULT_ACCEPTED" in proc.stdout and "landed and disarmed" in proc.stdout, proc.stdout
