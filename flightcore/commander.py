@@ -189,6 +189,7 @@ class Commander:
         self.status = Status()
         self.reference = Hover(0.0, 0.0, 0.0)
         self.conditions = Conditions()
+        self.offboard_setpoint = None  # the latest accepted offboard setpoint (flightcore.offboard)
         self._t = 0.0
         self._state: tuple | None = None
         self._still_since: float | None = None
@@ -209,6 +210,16 @@ class Commander:
             self._act(d.action, request)
         self.on_event(d.reason)
         return d
+
+    def offboard(self, setpoint) -> None:
+        """A new offboard setpoint: it is what OFFBOARD flies from now on (and makes OFFBOARD enterable)."""
+        self.offboard_setpoint = setpoint
+        self.conditions = replace(self.conditions, offboard_ok=True)
+        if self.status.mode is Mode.OFFBOARD:
+            self._act("offboard", None)
+
+    def offboard_lost(self) -> None:
+        self.conditions = replace(self.conditions, offboard_ok=False)
 
     def update(self, t_s: float, state: tuple) -> None:
         """Called at the commander's rate with the measured (x, y, z, vx, vy, vz, φ, θ, ψ, P, Q, R)."""
@@ -235,6 +246,10 @@ class Commander:
             self.reference = Transition.at_speed((x, y, z), (x, y, alt), self._t, st.climb_speed_mps, yaw)
         elif action == "hold":
             self.reference = Hover(x, y, z, yaw)
+        elif action == "offboard":
+            from flightcore.offboard import OffboardReference
+
+            self.reference = OffboardReference(self.offboard_setpoint, (x, y, z), yaw)
         elif action == "goto":
             to_yaw = yaw if request.yaw_rad is None else request.yaw_rad
             self.reference = Transition.at_speed((x, y, z), request.point, self._t,

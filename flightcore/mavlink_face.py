@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flightcore.commander import Arm, Disarm, Reposition, SetMode, Takeoff
 from flightcore.mavlink_link import Tlog, UdpLink
 from flightcore.modes import Mode, custom_mode, mode_from_custom, mode_from_px4
+from flightcore.offboard import setpoint_from_ned
 from flightcore.params import GAIN_PARAMS, ParamStore, ParamType
 from flightmath.frames import euler_nwu_to_ned, euler_to_quat, quat_nwu_to_ned, wrap_pi
 from flightmath.geo import Home, geodetic_to_ned, ned_to_geodetic
@@ -75,6 +76,9 @@ class MavlinkFace:
         self.rejected = 0  # commands and messages refused (wrong target, bad fields)
         self._gcs_seen_us: int | None = None  # simulated time of the last GCS heartbeat
         self._link_lost = False
+        self._offboard_us: int | None = None  # simulated time of the last valid offboard setpoint
+        self.offboard_rejected = 0
+        self._reject_said_us = -10**12
 
     def close(self) -> None:
         for link in self.links:
@@ -90,6 +94,7 @@ class MavlinkFace:
             for msg in link.receive():
                 self.handle(link, msg)
         self._watch_data_link(t_us)
+        self._watch_offboard(t_us)
         for name, interval in self.interval_us.items():
             if interval > 0 and t_us >= self._due.get(name, 0):
                 self._due[name] = t_us + interval
@@ -120,6 +125,52 @@ class MavlinkFace:
         elif not lost and self._link_lost:
             self._link_lost = False
             self.statustext("data link regained")
+
+    # Offboard loss: COM_OF_LOSS_T without a valid setpoint ends the stream; in OFFBOARD it flies
+    # COM_OBL_RC_ACT (0 hold, 1 return, 2 land, 3 nothing).
+    _OBL_ACTIONS = {0: (Mode.AUTO_LOITER, "holding"), 1: (Mode.AUTO_RTL, "returning"), 2: (Mode.AUTO_LAND, "landing")}
+
+    def _watch_offboard(self, t_us: int) -> None:
+        if self._offboard_us is None or t_us - self._offboard_us <= self.params.get("COM_OF_LOSS_T") * 1e6:
+            return
+        self._offboard_us = None
+        commander = self.core.commander
+        commander.offboard_lost()
+        if commander.status.mode is not Mode.OFFBOARD:
+            return
+        action = self._OBL_ACTIONS.get(int(self.params.get("COM_OBL_RC_ACT")))
+        if action is None:
+            self.statustext("offboard setpoints lost", M.MAV_SEVERITY_WARNING)
+            return
+        mode, verb = action
+        d = commander.handle(SetMode(mode))
+        self.statustext(f"offboard setpoints lost: failsafe, {verb}" if d.accepted else
+                        f"offboard setpoints lost: failsafe refused ({d.reason})", M.MAV_SEVERITY_CRITICAL)
+
+    def offboard_setpoint(self, msg, is_global: bool) -> None:
+        t_s = self._t_us * 1e-6
+        if is_global:
+            if msg.coordinate_frame not in (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+                return self._reject_setpoint(f"offboard frame {msg.coordinate_frame} is not supported")
+            rel = msg.coordinate_frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            n, e, d = geodetic_to_ned(self.home, msg.lat_int / 1e7, msg.lon_int / 1e7,
+                                      msg.alt + (self.home.alt_m if rel else 0.0))
+        else:
+            if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
+                return self._reject_setpoint(f"offboard frame {msg.coordinate_frame} is not supported")
+            n, e, d = msg.x, msg.y, msg.z
+        sp, reason = setpoint_from_ned(t_s, msg.type_mask, (n, e, d), (msg.vx, msg.vy, msg.vz),
+                                       (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate)
+        if sp is None:
+            return self._reject_setpoint(reason)
+        self._offboard_us = self._t_us
+        self.core.commander.offboard(sp)
+
+    def _reject_setpoint(self, reason: str) -> None:
+        self.offboard_rejected += 1
+        if self._t_us - self._reject_said_us > 1_000_000:  # say it, but not at the stream's rate
+            self._reject_said_us = self._t_us
+            self.statustext(f"rejected: {reason}"[:50], M.MAV_SEVERITY_WARNING)
 
     def statustext(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
         msg = self.links[0].mav.statustext_encode(severity, text.encode()[:50])
@@ -209,6 +260,9 @@ class MavlinkFace:
                                                       msg.get_srcComponent()))
                 if reason and result != M.MAV_RESULT_ACCEPTED:
                     self.statustext(reason, M.MAV_SEVERITY_WARNING)
+        elif kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
+            if self._for_us(msg):
+                self.offboard_setpoint(msg, kind.endswith("GLOBAL_INT"))
         elif kind == "SET_MODE":
             if msg.target_system in (0, self.sysid):
                 mode = mode_from_custom(msg.custom_mode)

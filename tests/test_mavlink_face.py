@@ -212,3 +212,37 @@ def test_the_take_off_and_land_example_flies(spawn, tmp_path):
                           capture_output=True, text=True, timeout=90)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "MAV_RESULT_ACCEPTED" in proc.stdout and "landed and disarmed" in proc.stdout, proc.stdout
+
+
+def test_offboard_needs_a_stream_follows_it_and_fails_safe_when_it_stops(vehicle):
+    mav = vehicle.mav
+    pos_only = 0b0000_1111_1111_1000  # use x, y, z and yaw
+
+    def setpoint(x, y, z, yaw=0.0, mask=pos_only):
+        mav.mav.set_position_target_local_ned_send(0, mav.target_system, 1, M.MAV_FRAME_LOCAL_NED, mask,
+                                                   x, y, z, 0, 0, 0, 0, 0, 0, yaw, 0)
+
+    mav.arducopter_arm()
+    mav.motors_armed_wait()
+    vehicle.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 2300, timeout=20)
+    # No stream yet: OFFBOARD is refused.
+    assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0).result == M.MAV_RESULT_DENIED
+    setpoint(float("nan"), 0, -2.5)  # a NaN setpoint is rejected and said so
+    vehicle.recv("STATUSTEXT", lambda m: "rejected" in m.text and "position" in m.text)
+    deadline = time.monotonic() + 25
+    entered = False
+    while time.monotonic() < deadline:
+        setpoint(2.0, 1.0, -3.0)
+        if not entered:
+            entered = vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0).result == M.MAV_RESULT_ACCEPTED
+        m = vehicle.recv("LOCAL_POSITION_NED", timeout=2)
+        if entered and abs(m.x - 2.0) < 0.15 and abs(m.y - 1.0) < 0.15 and abs(m.z + 3.0) < 0.15:
+            break
+        time.sleep(0.05)
+    else:
+        raise AssertionError(f"did not reach the offboard setpoint:\n{vehicle.proc.text()}")
+    assert mavutil.mode_string_v10(vehicle.recv("HEARTBEAT")) == "OFFBOARD"
+    # The stream stops: after COM_OF_LOSS_T (1 s) the vehicle holds (COM_OBL_RC_ACT 0) and says why.
+    vehicle.recv("STATUSTEXT", lambda m: "offboard setpoints lost: failsafe, holding" in m.text, timeout=10)
+    vehicle.recv("HEARTBEAT", lambda m: mavutil.mode_string_v10(m) == "LOITER", timeout=5)
