@@ -14,6 +14,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from flightcore.battery import Battery
 from flightcore.commander import Arm, Disarm, Reposition, SetMode, Takeoff
 from flightcore.mavlink_link import Tlog, UdpLink
 from flightcore.modes import Mode, custom_mode, mode_from_custom, mode_from_px4
@@ -39,7 +40,7 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILIT
 DEFAULT_RATES_HZ = {
     "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 2.0, "ATTITUDE": 20.0,
     "ATTITUDE_QUATERNION": 10.0, "LOCAL_POSITION_NED": 10.0, "GLOBAL_POSITION_INT": 10.0, "GPS_RAW_INT": 5.0,
-    "VFR_HUD": 4.0, "HOME_POSITION": 0.5, "SYSTEM_TIME": 1.0,
+    "VFR_HUD": 4.0, "HOME_POSITION": 0.5, "SYSTEM_TIME": 1.0, "BATTERY_STATUS": 1.0,
 }
 MSG_IDS = {name: getattr(M, f"MAVLINK_MSG_ID_{name}") for name in (*DEFAULT_RATES_HZ, "AUTOPILOT_VERSION")}
 NAMES_BY_ID = {v: k for k, v in MSG_IDS.items()}
@@ -74,8 +75,11 @@ class MavlinkFace:
         self._t_us = 0
         self._m: tuple | None = None
         self.rejected = 0  # commands and messages refused (wrong target, bad fields)
+        self.telemetry_errors = 0
         self._gcs_seen_us: int | None = None  # simulated time of the last GCS heartbeat
         self._link_lost = False
+        self.battery = Battery(drain_s=params.get("SIM_BAT_DRAIN"))
+        self._battery_stage = 0  # 0 fine, 1 low (returning), 2 critical (landing)
         self._offboard_us: int | None = None  # simulated time of the last valid offboard setpoint
         self.offboard_rejected = 0
         self._reject_said_us = -10**12
@@ -87,25 +91,67 @@ class MavlinkFace:
     # --- between ticks ----------------------------------------------------------------------------
 
     def service(self, t_us: int, measured: tuple) -> None:
-        if t_us < self._t_us:  # a restarted simulator: streams start again
+        if t_us < self._t_us:  # a restarted simulator: streams, battery and failsafes start again
             self._due.clear()
+            self.battery = Battery(drain_s=self.params.get("SIM_BAT_DRAIN"))
+            self._battery_stage = 0
+            self._t_us = t_us
+        self._drain(t_us)
         self._t_us, self._m = t_us, measured
         for link in self.links:
             for msg in link.receive():
-                self.handle(link, msg)
+                try:
+                    self.handle(link, msg)
+                except Exception as e:  # a message no rule foresaw: refuse it, say so, keep flying
+                    self.rejected += 1
+                    self.statustext(f"rejected {msg.get_type()}: {type(e).__name__}"[:50], M.MAV_SEVERITY_WARNING)
         self._watch_data_link(t_us)
         self._watch_offboard(t_us)
         for name, interval in self.interval_us.items():
             if interval > 0 and t_us >= self._due.get(name, 0):
                 self._due[name] = t_us + interval
-                built = self.build(name)
-                if built is not None:
-                    for link in self.links:
-                        link.send(built)
+                self.broadcast(name)
+
+    def broadcast(self, name: str) -> bool:
+        """Build and send one telemetry message on every link; a message that cannot be built or packed (a
+        value outside its field) is counted and skipped — telemetry never takes the vehicle down."""
+        try:
+            built = self.build(name)
+            if built is None:
+                return False
+            for link in self.links:
+                link.send(built)
+            return True
+        except (struct.error, ValueError, OverflowError):
+            self.telemetry_errors += 1
+            return False
 
     # Data-link loss failsafe: NAV_DLL_ACT 0 off, 1 hold, 2 return, 3 land — after COM_DL_LOSS_T without a GCS
     # heartbeat, once a GCS has been seen, while armed; on the simulator's clock.
     _DLL_ACTIONS = {1: (Mode.AUTO_LOITER, "holding"), 2: (Mode.AUTO_RTL, "returning"), 3: (Mode.AUTO_LAND, "landing")}
+
+    def _drain(self, t_us: int) -> None:
+        """Battery drain since the last service, and its failsafes: BAT_LOW_THR returns, BAT_CRIT_THR lands."""
+        core = self.core
+        hover_u2 = core.airframe.mass_kg * core.airframe.gravity_mps2 / (
+            4 * core.airframe.thrust_coeff * core.airframe.omega_max_radps ** 2)
+        share = sum(u * u for u in core.commands) / (4 * hover_u2)  # thrust ∝ Ω² ∝ u²
+        self.battery.drain_s = self.params.get("SIM_BAT_DRAIN")
+        self.battery.update((t_us - self._t_us) * 1e-6, share, core.commander.armed)
+        left = self.battery.remaining
+        commander = core.commander
+        if not commander.armed or commander.status.landed:
+            return
+        if self._battery_stage < 2 and left <= self.params.get("BAT_CRIT_THR"):
+            self._battery_stage = 2
+            d = commander.handle(SetMode(Mode.AUTO_LAND))
+            self.statustext(f"battery critical ({self.battery.percent} %): landing" if d.accepted else
+                            f"battery critical: {d.reason}", M.MAV_SEVERITY_CRITICAL)
+        elif self._battery_stage < 1 and left <= self.params.get("BAT_LOW_THR"):
+            self._battery_stage = 1
+            d = commander.handle(SetMode(Mode.AUTO_RTL))
+            self.statustext(f"battery low ({self.battery.percent} %): returning" if d.accepted else
+                            f"battery low: {d.reason}", M.MAV_SEVERITY_WARNING)
 
     def _watch_data_link(self, t_us: int) -> None:
         if self._gcs_seen_us is None:
@@ -193,8 +239,15 @@ class MavlinkFace:
         if name == "AUTOPILOT_VERSION":
             return mav.autopilot_version_encode(CAPABILITIES, 1 << 24 | 14 << 16, 0, 0, 0, [0] * 8, [0] * 8,
                                                 [0] * 8, 0, 0, self.sysid)
+        b = self.battery
+        current_ca = min(int(b.current_a * 100), 32767)  # int16 on the wire; a fast test drain exceeds it
         if name == "SYS_STATUS":
-            return mav.sys_status_encode(_SENSORS, _SENSORS, _SENSORS, 0, 16800, -1, -1, 0, 0, 0, 0, 0, 0)
+            return mav.sys_status_encode(_SENSORS, _SENSORS, _SENSORS, 0, int(b.voltage_v * 1000), current_ca,
+                                         b.percent, 0, 0, 0, 0, 0, 0)
+        if name == "BATTERY_STATUS":
+            cells = [int(b.voltage_v / b.cells * 1000)] * b.cells + [65535] * (10 - b.cells)
+            return mav.battery_status_encode(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, cells,
+                                             current_ca, -1, -1, b.percent)
         if name == "SYSTEM_TIME":
             return mav.system_time_encode(int(time.time() * 1e6), boot_ms)
         if name == "HOME_POSITION":
@@ -336,11 +389,8 @@ class MavlinkFace:
         if c in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             name = "AUTOPILOT_VERSION" if c != M.MAV_CMD_REQUEST_MESSAGE else \
                 NAMES_BY_ID.get(int(p[0])) if math.isfinite(p[0]) else None
-            built = self.build(name) if name else None
-            if built is None:
+            if not (name and self.broadcast(name)):
                 return M.MAV_RESULT_DENIED, f"message {p[0]:g} is not available"
-            for link in self.links:
-                link.send(built)
             return M.MAV_RESULT_ACCEPTED, ""
         return M.MAV_RESULT_UNSUPPORTED, ""
 

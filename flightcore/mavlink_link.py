@@ -1,5 +1,5 @@
 """One MAVLink-over-UDP link of the vehicle (PX4's ports): it sends to a default address until someone
-speaks to it, then answers whoever spoke last. Non-blocking: the core drains it between ticks."""
+speaks MAVLink to it, then answers whoever did last. Non-blocking: the core drains it between ticks."""
 
 from __future__ import annotations
 
@@ -45,7 +45,9 @@ class UdpLink:
         self.sock.setblocking(False)
         self.local_port = local_port
         self.remote = remote
-        self.mav = new_mavlink(system_id, 1)
+        self.mav = new_mavlink(system_id, 1)  # packs what we send (and numbers it)
+        self._system_id = system_id
+        self._parser = new_mavlink(system_id, 1)
         self.received = 0
         self.bad_frames = 0
 
@@ -59,15 +61,23 @@ class UdpLink:
                 return out
             except OSError:  # e.g. ICMP port unreachable from an earlier send: nothing to read
                 return out
-            self.remote = addr  # answer whoever spoke to us
             if self.tlog is not None:
                 self.tlog.write(data)
-            for msg in self.mav.parse_buffer(data) or ():
+            spoke = False
+            for msg in self._parser.parse_buffer(data) or ():
                 if msg.get_type() == "BAD_DATA":
                     self.bad_frames += 1
                 else:
                     self.received += 1
+                    spoke = True
                     out.append(msg)
+            if spoke:  # answer whoever spoke MAVLink to us last; garbage cannot steal the link
+                self.remote = addr
+            if self._parser.buf_len():
+                # A frame cut off at the end of a datagram never continues in the next one (UDP keeps
+                # boundaries): drop it, or it would swallow the next sender's good frame.
+                self.bad_frames += 1
+                self._parser = new_mavlink(self._system_id, 1)
 
     def send(self, msg) -> None:
         data = msg.pack(self.mav)

@@ -149,6 +149,7 @@ def _declare(g: GainSet) -> tuple[ParamDef, ...]:
         _real("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", "geofence height above home (0 = none)"),
         _real("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s", "disarm this long after landing (−1 = never)"),
         _real("BAT_LOW_THR", 0.15, 0.05, 0.5, "", "battery share that triggers the low-battery return"),
+        _real("SIM_BAT_DRAIN", 600.0, 5.0, 86400.0, "s", "simulated battery: seconds to drain at hover"),
         _real("BAT_CRIT_THR", 0.07, 0.02, 0.4, "", "battery share that triggers the critical landing"),
     ]
     return tuple(defs)

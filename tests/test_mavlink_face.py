@@ -246,3 +246,52 @@ def test_offboard_needs_a_stream_follows_it_and_fails_safe_when_it_stops(vehicle
     # The stream stops: after COM_OF_LOSS_T (1 s) the vehicle holds (COM_OBL_RC_ACT 0) and says why.
     vehicle.recv("STATUSTEXT", lambda m: "offboard setpoints lost: failsafe, holding" in m.text, timeout=10)
     vehicle.recv("HEARTBEAT", lambda m: mavutil.mode_string_v10(m) == "LOITER", timeout=5)
+
+
+def test_the_battery_drains_with_flight_and_low_battery_returns_home(vehicle):
+    mav = vehicle.mav
+    mav.mav.param_set_send(mav.target_system, 1, b"SIM_BAT_DRAIN", 12.0, M.MAV_PARAM_TYPE_REAL32)
+    vehicle.recv("PARAM_VALUE", lambda m: m.param_id == "SIM_BAT_DRAIN")
+    full = vehicle.recv("BATTERY_STATUS")
+    assert full.battery_remaining == 100 and full.voltages[0] == 4200
+    mav.arducopter_arm()
+    mav.motors_armed_wait()
+    vehicle.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    vehicle.recv("BATTERY_STATUS", lambda m: m.battery_remaining < 80, timeout=10)
+    text = vehicle.recv("STATUSTEXT", lambda m: "battery low" in m.text, timeout=20).text
+    assert "returning" in text
+    assert vehicle.recv("SYS_STATUS").battery_remaining <= 15
+
+
+def test_garbage_and_absurd_fields_on_the_links_do_not_disturb_the_flight(vehicle):
+    import random
+    import socket
+
+    mav = vehicle.mav
+    mav.arducopter_arm()
+    mav.motors_armed_wait()
+    vehicle.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 2300, timeout=20)
+    rng = random.Random(4)
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    target = ("127.0.0.1", 14580 + vehicle.instance)
+    good = mav.mav.command_long_encode(mav.target_system, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0)
+    frame = bytearray(good.pack(mav.mav))
+    for _ in range(300):  # random bytes, mutated frames, and commands with infinite fields
+        kind = rng.randrange(3)
+        if kind == 0:
+            raw.sendto(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300))), target)
+        elif kind == 1:
+            mutated = bytearray(frame)
+            mutated[rng.randrange(len(mutated))] ^= 1 << rng.randrange(8)
+            raw.sendto(bytes(mutated), target)
+        else:
+            mav.mav.command_long_send(mav.target_system, 1, rng.choice([176, 192, 511, 400, 22]), 0,
+                                      math.inf, -math.inf, math.nan, 3e38, math.inf, math.nan, -3e38)
+    raw.close()
+    time.sleep(1.0)
+    # Still flying where it was, still answering.
+    assert vehicle.relative_alt() == pytest.approx(2.5, abs=0.3)
+    assert vehicle.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION).result == \
+        M.MAV_RESULT_ACCEPTED
+    assert mav.motors_armed()
