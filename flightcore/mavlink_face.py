@@ -43,6 +43,14 @@ DEFAULT_RATES_HZ = {
     "VFR_HUD": 4.0, "HOME_POSITION": 0.5, "SYSTEM_TIME": 1.0, "BATTERY_STATUS": 1.0,
 }
 MSG_IDS = {name: getattr(M, f"MAVLINK_MSG_ID_{name}") for name in (*DEFAULT_RATES_HZ, "AUTOPILOT_VERSION")}
+# REQUEST_DATA_STREAM's groups (the old way MAVProxy and others ask for rates), as ArduPilot and PX4 map them.
+DATA_STREAMS = {
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "EXTENDED_SYS_STATE", "GPS_RAW_INT", "BATTERY_STATUS"),
+    M.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
+    M.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE", "ATTITUDE_QUATERNION"),
+    M.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
+    M.MAV_DATA_STREAM_EXTRA3: ("SYSTEM_TIME", "HOME_POSITION"),
+}
 NAMES_BY_ID = {v: k for k, v in MSG_IDS.items()}
 
 
@@ -78,6 +86,7 @@ class MavlinkFace:
         self.telemetry_errors = 0
         self._gcs_seen_us: int | None = None  # simulated time of the last GCS heartbeat
         self._link_lost = False
+        self._fence_breached = False
         self.battery = Battery(drain_s=params.get("SIM_BAT_DRAIN"))
         self._battery_stage = 0  # 0 fine, 1 low (returning), 2 critical (landing)
         self._offboard_us: int | None = None  # simulated time of the last valid offboard setpoint
@@ -107,6 +116,7 @@ class MavlinkFace:
                     self.statustext(f"rejected {msg.get_type()}: {type(e).__name__}"[:50], M.MAV_SEVERITY_WARNING)
         self._watch_data_link(t_us)
         self._watch_offboard(t_us)
+        self._watch_geofence()
         for name, interval in self.interval_us.items():
             if interval > 0 and t_us >= self._due.get(name, 0):
                 self._due[name] = t_us + interval
@@ -316,6 +326,9 @@ class MavlinkFace:
         elif kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             if self._for_us(msg):
                 self.offboard_setpoint(msg, kind.endswith("GLOBAL_INT"))
+        elif kind == "REQUEST_DATA_STREAM":
+            if self._for_us(msg):
+                self.request_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
         elif kind == "SET_MODE":
             if msg.target_system in (0, self.sysid):
                 mode = mode_from_custom(msg.custom_mode)
@@ -393,6 +406,42 @@ class MavlinkFace:
                 return M.MAV_RESULT_DENIED, f"message {p[0]:g} is not available"
             return M.MAV_RESULT_ACCEPTED, ""
         return M.MAV_RESULT_UNSUPPORTED, ""
+
+    def request_data_stream(self, stream_id: int, rate_hz: int, start: int) -> None:
+        groups = list(DATA_STREAMS) if stream_id == M.MAV_DATA_STREAM_ALL else [stream_id]
+        for g in groups:
+            for name in DATA_STREAMS.get(g, ()):
+                if not start:
+                    self.interval_us[name] = -1
+                elif rate_hz > 0:
+                    self.interval_us[name] = int(1e6 / rate_hz)
+                else:  # started at no rate: the default
+                    self.interval_us[name] = int(1e6 / DEFAULT_RATES_HZ[name])
+
+    # Geofence: GF_MAX_HOR_DIST from home, GF_MAX_VER_DIST above it (0 = no limit); a breach flies GF_ACTION
+    # (0 nothing, 1 hold, 2 return, 3 land) once, until the vehicle is back inside.
+    _GF_ACTIONS = {1: (Mode.AUTO_LOITER, "holding"), 2: (Mode.AUTO_RTL, "returning"), 3: (Mode.AUTO_LAND, "landing")}
+
+    def _watch_geofence(self) -> None:
+        m, commander = self._m, self.core.commander
+        if m is None:
+            return
+        hor, ver = self.params.get("GF_MAX_HOR_DIST"), self.params.get("GF_MAX_VER_DIST")
+        outside = (hor > 0 and math.hypot(m[0], m[1]) > hor) or (ver > 0 and m[2] > ver)
+        if not outside:
+            self._fence_breached = False
+            return
+        if self._fence_breached or not commander.armed or commander.status.landed:
+            return
+        self._fence_breached = True
+        action = self._GF_ACTIONS.get(int(self.params.get("GF_ACTION")))
+        if action is None:
+            self.statustext("geofence breached", M.MAV_SEVERITY_WARNING)
+            return
+        mode, verb = action
+        d = commander.handle(SetMode(mode))
+        self.statustext(f"geofence breached: {verb}" if d.accepted else f"geofence breached: {d.reason}",
+                        M.MAV_SEVERITY_CRITICAL)
 
     def _decided(self, d) -> tuple[int, str]:
         return (M.MAV_RESULT_ACCEPTED if d.accepted else M.MAV_RESULT_DENIED), d.reason

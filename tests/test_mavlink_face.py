@@ -295,3 +295,39 @@ def test_garbage_and_absurd_fields_on_the_links_do_not_disturb_the_flight(vehicl
     assert vehicle.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION).result == \
         M.MAV_RESULT_ACCEPTED
     assert mav.motors_armed()
+
+
+def test_geofence_breach_returns_home(vehicle):
+    mav = vehicle.mav
+    for name, value in (("GF_MAX_HOR_DIST", 3.0), ("GF_ACTION", 2), ("RTL_RETURN_ALT", 3.0)):
+        kind = M.MAV_PARAM_TYPE_INT32 if name == "GF_ACTION" else M.MAV_PARAM_TYPE_REAL32
+        wire = struct.unpack("<f", struct.pack("<i", value))[0] if name == "GF_ACTION" else value
+        mav.mav.param_set_send(mav.target_system, 1, name.encode(), wire, kind)
+        vehicle.recv("PARAM_VALUE", lambda m, n=name: m.param_id == n)
+    mav.arducopter_arm()
+    mav.motors_armed_wait()
+    vehicle.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 2300, timeout=20)
+    home = vehicle.recv("HOME_POSITION")
+    lat = home.latitude / 1e7 + math.degrees(6.0 / 6371000.0)  # 6 m north: through the 3 m fence
+    assert vehicle.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, lat, home.longitude / 1e7,
+                           math.nan).result == M.MAV_RESULT_ACCEPTED
+    vehicle.recv("STATUSTEXT", lambda m: "geofence breached: returning" in m.text, timeout=15)
+    vehicle.recv("HEARTBEAT", lambda m: mavutil.mode_string_v10(m) == "RTL", timeout=5)
+    # It overshoots the fence while it brakes, then comes home (RTL_RETURN_ALT 3 m keeps the test short).
+    vehicle.recv("LOCAL_POSITION_NED", lambda m: abs(m.x) < 0.5 and abs(m.y) < 0.5, timeout=25)
+
+
+def test_request_data_stream_sets_rates(vehicle):
+    mav = vehicle.mav
+    mav.mav.request_data_stream_send(mav.target_system, 1, M.MAV_DATA_STREAM_EXTRA1, 2, 1)
+    time.sleep(0.5)
+    t0, n = time.monotonic(), 0
+    while time.monotonic() - t0 < 3.0:
+        if mav.recv_match(type="ATTITUDE", blocking=True, timeout=0.2) is not None:
+            n += 1
+    assert 3 <= n <= 10, f"{n} ATTITUDE messages in 3 s at a requested 2 Hz (default 20 Hz)"
+    mav.mav.request_data_stream_send(mav.target_system, 1, M.MAV_DATA_STREAM_EXTRA1, 0, 0)
+    time.sleep(0.5)
+    mav.recv_match(type="ATTITUDE", blocking=False)
+    assert mav.recv_match(type="ATTITUDE", blocking=True, timeout=1.5) is None, "stopped stream still sent"
