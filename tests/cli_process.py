@@ -11,7 +11,7 @@ import threading
 import time
 from pathlib import Path
 
-START_S = 30.0  # a subprocess importing numpy and pymavlink on a shared, busy machine
+START_S = 60.0  # a subprocess importing numpy and pymavlink on a shared machine that stalls now and then
 
 
 def pid_gone(pid: int) -> bool:
@@ -76,9 +76,16 @@ class Proc:
                 if len(found) >= count:
                     return found[count - 1]
                 left = deadline - time.monotonic()
-                if left <= 0:
-                    raise AssertionError(f"no {count}× line matching {pattern!r} on std{stream} within "
-                                         f"{timeout:g} s:\n{self.text()}")
+                code = self.popen.poll()
+                if left <= 0 or code is not None:
+                    if code is not None:  # give the readers a moment for its last words
+                        self._cond.wait(0.2)
+                        found = self._found(pattern, stream)
+                        if len(found) >= count:
+                            return found[count - 1]
+                    state = f"it exited with code {code}" if code is not None else f"{timeout:g} s passed"
+                    raise AssertionError(f"no {count}× line matching {pattern!r} on std{stream} ({state}):\n"
+                                         f"{self.text()}")
                 self._cond.wait(min(left, 0.1))
 
     def running(self) -> bool:
