@@ -138,7 +138,17 @@ class MavlinkFace:
 
     # Data-link loss failsafe: NAV_DLL_ACT 0 off, 1 hold, 2 return, 3 land — after COM_DL_LOSS_T without a GCS
     # heartbeat, once a GCS has been seen, while armed; on the simulator's clock.
-    _DLL_ACTIONS = {1: (Mode.AUTO_LOITER, "holding"), 2: (Mode.AUTO_RTL, "returning"), 3: (Mode.AUTO_LAND, "landing")}
+    _HOLD, _RETURN, _LAND = (Mode.AUTO_LOITER, "holding"), (Mode.AUTO_RTL, "returning"), (Mode.AUTO_LAND, "landing")
+    _DLL_ACTIONS = {1: _HOLD, 2: _RETURN, 3: _LAND}
+
+    def _failsafe(self, what: str, action) -> None:
+        """Fly `action` = (mode, verb), or only announce `what` when it is None; `what` leads the STATUSTEXT."""
+        if action is None:
+            self.statustext(what.rstrip(":, "), M.MAV_SEVERITY_WARNING)
+            return
+        mode, verb = action
+        d = self.core.commander.handle(SetMode(mode))
+        self.statustext(f"{what}{verb}" if d.accepted else f"{what}refused ({d.reason})", M.MAV_SEVERITY_CRITICAL)
 
     def _drain(self, t_us: int) -> None:
         """Battery drain since the last service, and its failsafes: BAT_LOW_THR returns, BAT_CRIT_THR lands."""
@@ -154,14 +164,10 @@ class MavlinkFace:
             return
         if self._battery_stage < 2 and left <= self.params.get("BAT_CRIT_THR"):
             self._battery_stage = 2
-            d = commander.handle(SetMode(Mode.AUTO_LAND))
-            self.statustext(f"battery critical ({self.battery.percent} %): landing" if d.accepted else
-                            f"battery critical: {d.reason}", M.MAV_SEVERITY_CRITICAL)
+            self._failsafe(f"battery critical ({self.battery.percent} %): ", self._LAND)
         elif self._battery_stage < 1 and left <= self.params.get("BAT_LOW_THR"):
             self._battery_stage = 1
-            d = commander.handle(SetMode(Mode.AUTO_RTL))
-            self.statustext(f"battery low ({self.battery.percent} %): returning" if d.accepted else
-                            f"battery low: {d.reason}", M.MAV_SEVERITY_WARNING)
+            self._failsafe(f"battery low ({self.battery.percent} %): ", self._RETURN)
 
     def _watch_data_link(self, t_us: int) -> None:
         if self._gcs_seen_us is None:
@@ -169,22 +175,17 @@ class MavlinkFace:
         lost = t_us - self._gcs_seen_us > self.params.get("COM_DL_LOSS_T") * 1e6
         if lost and not self._link_lost:
             self._link_lost = True
-            action = self._DLL_ACTIONS.get(int(self.params.get("NAV_DLL_ACT")))
             commander = self.core.commander
-            if action is None or not commander.armed or commander.status.landed:
-                self.statustext("data link lost", M.MAV_SEVERITY_WARNING)
-                return
-            mode, verb = action
-            d = commander.handle(SetMode(mode))
-            self.statustext(f"data link lost: failsafe, {verb}" if d.accepted else
-                            f"data link lost: failsafe refused ({d.reason})", M.MAV_SEVERITY_CRITICAL)
+            flying = commander.armed and not commander.status.landed
+            action = self._DLL_ACTIONS.get(int(self.params.get("NAV_DLL_ACT"))) if flying else None
+            self._failsafe("data link lost: failsafe, ", action)
         elif not lost and self._link_lost:
             self._link_lost = False
             self.statustext("data link regained")
 
     # Offboard loss: COM_OF_LOSS_T without a valid setpoint ends the stream; in OFFBOARD it flies
     # COM_OBL_RC_ACT (0 hold, 1 return, 2 land, 3 nothing).
-    _OBL_ACTIONS = {0: (Mode.AUTO_LOITER, "holding"), 1: (Mode.AUTO_RTL, "returning"), 2: (Mode.AUTO_LAND, "landing")}
+    _OBL_ACTIONS = {0: _HOLD, 1: _RETURN, 2: _LAND}
 
     def _watch_offboard(self, t_us: int) -> None:
         if self._offboard_us is None or t_us - self._offboard_us <= self.params.get("COM_OF_LOSS_T") * 1e6:
@@ -194,14 +195,8 @@ class MavlinkFace:
         commander.offboard_lost()
         if commander.status.mode is not Mode.OFFBOARD:
             return
-        action = self._OBL_ACTIONS.get(int(self.params.get("COM_OBL_RC_ACT")))
-        if action is None:
-            self.statustext("offboard setpoints lost", M.MAV_SEVERITY_WARNING)
-            return
-        mode, verb = action
-        d = commander.handle(SetMode(mode))
-        self.statustext(f"offboard setpoints lost: failsafe, {verb}" if d.accepted else
-                        f"offboard setpoints lost: failsafe refused ({d.reason})", M.MAV_SEVERITY_CRITICAL)
+        self._failsafe("offboard setpoints lost: failsafe, ",
+                       self._OBL_ACTIONS.get(int(self.params.get("COM_OBL_RC_ACT"))))
 
     def offboard_setpoint(self, msg, is_global: bool) -> None:
         t_s = self._t_us * 1e-6
@@ -420,7 +415,7 @@ class MavlinkFace:
 
     # Geofence: GF_MAX_HOR_DIST from home, GF_MAX_VER_DIST above it (0 = no limit); a breach flies GF_ACTION
     # (0 nothing, 1 hold, 2 return, 3 land) once, until the vehicle is back inside.
-    _GF_ACTIONS = {1: (Mode.AUTO_LOITER, "holding"), 2: (Mode.AUTO_RTL, "returning"), 3: (Mode.AUTO_LAND, "landing")}
+    _GF_ACTIONS = {1: _HOLD, 2: _RETURN, 3: _LAND}
 
     def _watch_geofence(self) -> None:
         m, commander = self._m, self.core.commander
@@ -434,14 +429,7 @@ class MavlinkFace:
         if self._fence_breached or not commander.armed or commander.status.landed:
             return
         self._fence_breached = True
-        action = self._GF_ACTIONS.get(int(self.params.get("GF_ACTION")))
-        if action is None:
-            self.statustext("geofence breached", M.MAV_SEVERITY_WARNING)
-            return
-        mode, verb = action
-        d = commander.handle(SetMode(mode))
-        self.statustext(f"geofence breached: {verb}" if d.accepted else f"geofence breached: {d.reason}",
-                        M.MAV_SEVERITY_CRITICAL)
+        self._failsafe("geofence breached: ", self._GF_ACTIONS.get(int(self.params.get("GF_ACTION"))))
 
     def _decided(self, d) -> tuple[int, str]:
         return (M.MAV_RESULT_ACCEPTED if d.accepted else M.MAV_RESULT_DENIED), d.reason
