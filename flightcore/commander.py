@@ -16,6 +16,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+from flightcore.mission_executor import MissionExecutor
 from flightcore.modes import PX4_NAMES, Mode
 from flightcore.trajectories import Hover, Transition
 
@@ -88,7 +89,7 @@ def _arm(s: Status, r: Arm, c: Conditions) -> Decision:
     if not r.force and c.prearm_errors:
         return Decision(s, False, "arming refused: pre-arm check failed: " + "; ".join(c.prearm_errors))
     mode = Mode.AUTO_LOITER if s.mode in (Mode.AUTO_LAND, Mode.AUTO_RTL, Mode.AUTO_TAKEOFF) else s.mode
-    return Decision(replace(s, armed=True, mode=mode), True, "armed", "hold")
+    return Decision(replace(s, armed=True, mode=mode), True, "armed", "mission" if mode is Mode.AUTO_MISSION else "hold")
 
 
 def _disarm(s: Status, r: Disarm, c: Conditions) -> Decision:
@@ -171,6 +172,8 @@ class FlightSettings:
     cruise_speed_mps: float = 5.0  # MPC_XY_CRUISE
     rtl_alt_m: float = 30.0  # RTL_RETURN_ALT
     disarm_after_land_s: float = 2.0  # COM_DISARM_LAND (< 0: never)
+    acceptance_radius_m: float = 2.0  # NAV_ACC_RAD
+    altitude_radius_m: float = 0.8  # NAV_MC_ALT_RAD
 
 
 class Commander:
@@ -183,12 +186,15 @@ class Commander:
         self.settings = settings or FlightSettings()
         self.on_event = on_event or (lambda text: None)
         self.start_requests = tuple(start_requests)
+        self.mission = MissionExecutor()
         self.reset()
 
     def reset(self) -> None:
+        """A (re)started clock: on the ground, disarmed; the mission is kept and starts from its first item."""
         self.status = Status()
         self.reference = Hover(0.0, 0.0, 0.0)
-        self.conditions = Conditions()
+        self.mission.load(self.mission.items)
+        self.conditions = Conditions(has_mission=bool(self.mission.items))
         self.offboard_setpoint = None  # the latest accepted offboard setpoint (flightcore.offboard)
         self._t = 0.0
         self._state: tuple | None = None
@@ -221,12 +227,43 @@ class Commander:
     def offboard_lost(self) -> None:
         self.conditions = replace(self.conditions, offboard_ok=False)
 
+    def load_mission(self, items: tuple) -> None:
+        """A new (checked) mission. Flying one, the vehicle starts the new one from its first item; an empty
+        mission there means hold."""
+        self.mission.load(items)
+        self.conditions = replace(self.conditions, has_mission=bool(items))
+        if self.status.mode is Mode.AUTO_MISSION and self._state is not None:
+            if items:
+                self._act("mission", None)
+            else:
+                self.handle(SetMode(Mode.AUTO_LOITER))
+
+    def set_mission_current(self, seq: int) -> bool:
+        """Go on from item `seq` (MISSION_SET_CURRENT); in mission mode the vehicle flies there now."""
+        if not self.mission.set_current(seq):
+            return False
+        if self.status.mode is Mode.AUTO_MISSION and self._state is not None:
+            self._act("mission", None)
+        return True
+
     def update(self, t_s: float, state: tuple) -> None:
         """Called at the commander's rate with the measured (x, y, z, vx, vy, vz, φ, θ, ψ, P, Q, R)."""
         self._t, self._state = t_s, state
         while self._pending:
             self.handle(self._pending.pop(0))
         self._detect(t_s, state)
+        if self.status.mode is Mode.AUTO_MISSION and self.status.armed:
+            self._fly_mission(t_s, state)
+
+    def _fly_mission(self, t: float, state: tuple) -> None:
+        was_complete = self.mission.complete
+        ref, request = self.mission.update(t, state, self.reference.at(t), self.status.landed, self.settings)
+        if ref is not None:
+            self.reference = ref
+        if self.mission.complete and not was_complete:
+            self.on_event("mission complete" + ("; returning" if request == "rtl" else ""))
+        if request == "rtl":
+            self.handle(SetMode(Mode.AUTO_RTL))
 
     def queue(self, request) -> None:
         """Ask for `request` at the next update (for callers that come before the first state)."""
@@ -246,6 +283,9 @@ class Commander:
             self.reference = Transition.at_speed((x, y, z), (x, y, alt), self._t, st.climb_speed_mps, yaw)
         elif action == "hold":
             self.reference = Hover(x, y, z, yaw)
+        elif action == "mission":
+            self.reference = Hover(x, y, z, yaw) if self.status.landed else self._hold_reference()
+            self.mission.resume()
         elif action == "offboard":
             from flightcore.offboard import OffboardReference
 
@@ -262,6 +302,11 @@ class Commander:
             self.reference = _route([(x, y, z), (x, y, top), (0.0, 0.0, top), (0.0, 0.0, -0.3)], self._t,
                                     [st.climb_speed_mps, st.cruise_speed_mps, st.land_speed_mps], yaw)
 
+    def _hold_reference(self):
+        """Hold where the reference is now (not where the vehicle is): no jump in what the controllers see."""
+        r = self.reference.at(self._t)
+        return Hover(r.x_m, r.y_m, r.z_m, r.yaw_rad)
+
     # --- events of flight ----------------------------------------------------------------------------
 
     def _detect(self, t: float, s: tuple) -> None:
@@ -271,10 +316,12 @@ class Commander:
             if s[2] > AIRBORNE_Z_M:
                 self.status = replace(status, landed=False)
                 self._still_since = None
-        elif on_ground and status.mode in (Mode.AUTO_LAND, Mode.AUTO_RTL):
+        elif on_ground and (status.mode in (Mode.AUTO_LAND, Mode.AUTO_RTL)
+                            or status.mode is Mode.AUTO_MISSION and self.mission.landing):
             self._still_since = t if self._still_since is None else self._still_since
             if t - self._still_since >= LANDED_HOLD_S:
-                self.status = replace(status, landed=True, mode=Mode.AUTO_LOITER)
+                mode = Mode.AUTO_MISSION if status.mode is Mode.AUTO_MISSION else Mode.AUTO_LOITER
+                self.status = replace(status, landed=True, mode=mode)
                 self._landed_at = t
                 self.on_event("landed")
         else:

@@ -1,9 +1,10 @@
-"""The vehicle's MAVLink face, as PX4 shows it (first part: identity, telemetry, commands, parameters).
+"""The vehicle's MAVLink face, as PX4 shows it: identity, telemetry, commands, parameters, missions, offboard,
+failsafes.
 
 Two UDP links as PX4 has them: the GCS link from local 18570 + I to 127.0.0.1:14550 and the API link from
 local 14580 + I to 127.0.0.1:14540 + I, each answering whoever speaks to it; sysid 1 + I, compid 1. The core
 loop calls `service` between ticks (never inside one); every period and timestamp is on the simulator's
-clock. Still to come (issue 4): missions, offboard, failsafes, logs, the battery.
+clock, except the mission protocol's timeouts (flightcore.mission_transfer says why).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from flightcore.battery import Battery
 from flightcore.commander import Arm, Disarm, Reposition, SetMode, Takeoff
 from flightcore.mavlink_link import Tlog, UdpLink
+from flightcore.mission import Rejection, parse_item, parse_mission
+from flightcore.mission_transfer import MissionTransfer
 from flightcore.modes import Mode, custom_mode, mode_from_custom, mode_from_px4
 from flightcore.offboard import setpoint_from_ned
 from flightcore.params import GAIN_PARAMS, ParamStore, ParamType
@@ -40,7 +43,7 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILIT
 DEFAULT_RATES_HZ = {
     "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 2.0, "ATTITUDE": 20.0,
     "ATTITUDE_QUATERNION": 10.0, "LOCAL_POSITION_NED": 10.0, "GLOBAL_POSITION_INT": 10.0, "GPS_RAW_INT": 5.0,
-    "VFR_HUD": 4.0, "HOME_POSITION": 0.5, "SYSTEM_TIME": 1.0, "BATTERY_STATUS": 1.0,
+    "VFR_HUD": 4.0, "HOME_POSITION": 0.5, "SYSTEM_TIME": 1.0, "BATTERY_STATUS": 1.0, "MISSION_CURRENT": 1.0,
 }
 MSG_IDS = {name: getattr(M, f"MAVLINK_MSG_ID_{name}") for name in (*DEFAULT_RATES_HZ, "AUTOPILOT_VERSION")}
 # REQUEST_DATA_STREAM's groups (the old way MAVProxy and others ask for rates), as ArduPilot and PX4 map them.
@@ -92,6 +95,9 @@ class MavlinkFace:
         self._offboard_us: int | None = None  # simulated time of the last valid offboard setpoint
         self.offboard_rejected = 0
         self._reject_said_us = -10**12
+        self._text_id = 0
+        self.mission = MissionTransfer(self._check_item, self._commit_mission, self.statustext)
+        self._mission_said: tuple | None = None  # the MISSION_CURRENT last sent: a change is sent at once
 
     def close(self) -> None:
         for link in self.links:
@@ -113,14 +119,21 @@ class MavlinkFace:
                     self.handle(link, msg)
                 except Exception as e:  # a message no rule foresaw: refuse it, say so, keep flying
                     self.rejected += 1
-                    self.statustext(f"rejected {msg.get_type()}: {type(e).__name__}"[:50], M.MAV_SEVERITY_WARNING)
+                    self.statustext(f"rejected {msg.get_type()}: {type(e).__name__}", M.MAV_SEVERITY_WARNING)
+        self.mission.service()
         self._watch_data_link(t_us)
         self._watch_offboard(t_us)
         self._watch_geofence()
+        self._report_mission()
         for name, interval in self.interval_us.items():
             if interval > 0 and t_us >= self._due.get(name, 0):
                 self._due[name] = t_us + interval
                 self.broadcast(name)
+
+    @property
+    def busy(self) -> bool:
+        """A mission transfer is going on: serve the links at every tick, so each round trip is one tick."""
+        return self.mission.busy
 
     def broadcast(self, name: str) -> bool:
         """Build and send one telemetry message on every link; a message that cannot be built or packed (a
@@ -221,12 +234,25 @@ class MavlinkFace:
         self.offboard_rejected += 1
         if self._t_us - self._reject_said_us > 1_000_000:  # say it, but not at the stream's rate
             self._reject_said_us = self._t_us
-            self.statustext(f"rejected: {reason}"[:50], M.MAV_SEVERITY_WARNING)
+            self.statustext(f"rejected: {reason}", M.MAV_SEVERITY_WARNING)
 
     def statustext(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
-        msg = self.links[0].mav.statustext_encode(severity, text.encode()[:50])
-        for link in self.links:
-            link.send(msg)
+        """A text longer than STATUSTEXT's 50 bytes goes in chunks with one id, as MAVLink 2 defines them
+        (QGroundControl and MAVSDK join them again)."""
+        data = text.encode()
+        chunks = [data[i:i + 50] for i in range(0, len(data), 50)] or [b""]
+        if len(chunks) == 1:
+            ident = 0
+        else:
+            self._text_id = self._text_id % 65535 + 1
+            ident = self._text_id
+            if len(chunks[-1]) == 50:
+                chunks.append(b"")  # a full last chunk needs a terminating empty one
+        mav = self.links[0].mav
+        for n, chunk in enumerate(chunks):
+            msg = mav.statustext_encode(severity, chunk, ident, n)
+            for link in self.links:
+                link.send(msg)
 
     # --- telemetry ---------------------------------------------------------------------------------
 
@@ -259,6 +285,11 @@ class MavlinkFace:
             h = self.home
             return mav.home_position_encode(int(h.lat_deg * 1e7), int(h.lon_deg * 1e7), int(h.alt_m * 1000), 0.0,
                                             0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us)
+        if name == "MISSION_CURRENT":
+            ex = self.core.commander.mission
+            in_mission = status.mode is Mode.AUTO_MISSION
+            return mav.mission_current_encode(min(ex.current, max(len(ex.items) - 1, 0)), len(ex.items),
+                                              ex.mission_state(in_mission), 1 if in_mission else 2)
         if m is None:
             return None
         n, e, d = m[0], -m[1], -m[2]
@@ -343,6 +374,15 @@ class MavlinkFace:
         elif kind == "PARAM_SET":
             if self._for_us(msg):
                 self.param_set(link, msg)
+        elif kind == "MISSION_SET_CURRENT":
+            if self._for_us(msg):
+                self.set_mission_current(msg.seq)
+        elif kind.startswith("MISSION_"):
+            if self._for_us(msg):
+                self.mission.handle(link, msg)
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            if msg.target_system in (0, self.sysid):
+                self.ftp_refuse(link, msg)
 
     def command(self, msg, is_int: bool) -> tuple[int, str]:
         c = msg.command
@@ -381,7 +421,15 @@ class MavlinkFace:
                 self.apply_settings()
             return M.MAV_RESULT_ACCEPTED, ""
         if c == M.MAV_CMD_MISSION_START:
+            first = int(p[0]) if math.isfinite(p[0]) else 0
+            if first > 0 and not commander.set_mission_current(first):
+                return M.MAV_RESULT_DENIED, f"mission start: no item {first}"
             return self._decided(commander.handle(SetMode(Mode.AUTO_MISSION)))
+        if c == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            seq = int(p[0]) if math.isfinite(p[0]) else -1
+            if not self.set_mission_current(seq):
+                return M.MAV_RESULT_DENIED, f"mission has no item {p[0]:g}"
+            return M.MAV_RESULT_ACCEPTED, ""
         if c == M.MAV_CMD_DO_SET_MODE:
             mode = mode_from_px4(int(p[1]), int(p[2])) if math.isfinite(p[1]) and math.isfinite(p[2]) else None
             if mode is None:
@@ -401,6 +449,54 @@ class MavlinkFace:
                 return M.MAV_RESULT_DENIED, f"message {p[0]:g} is not available"
             return M.MAV_RESULT_ACCEPTED, ""
         return M.MAV_RESULT_UNSUPPORTED, ""
+
+    # --- missions ---------------------------------------------------------------------------------
+
+    def _fences(self) -> tuple[float, float]:
+        return self.params.get("GF_MAX_HOR_DIST"), self.params.get("GF_MAX_VER_DIST")
+
+    def _check_item(self, wire) -> Rejection | None:
+        parsed = parse_item(wire, self.home, *self._fences())
+        return parsed if isinstance(parsed, Rejection) else None
+
+    def _commit_mission(self, wires: list) -> Rejection | None:
+        items, refused = parse_mission(wires, self.home, *self._fences())
+        if refused is not None:
+            return refused
+        self.core.commander.load_mission(items)
+        self._report_mission()
+        return None
+
+    def set_mission_current(self, seq: int) -> bool:
+        ok = self.core.commander.set_mission_current(seq)
+        if not ok:
+            self.statustext(f"mission has no item {seq}", M.MAV_SEVERITY_WARNING)
+        self.broadcast("MISSION_CURRENT")  # the current item, changed or not, is the answer
+        return ok
+
+    def _report_mission(self) -> None:
+        """MISSION_ITEM_REACHED for every item reached, and MISSION_CURRENT at once when it changes."""
+        ex = self.core.commander.mission
+        while ex.reached:
+            seq = ex.reached.popleft()
+            for link in self.links:
+                link.send(link.mav.mission_item_reached_encode(seq))
+        in_mission = self.core.commander.status.mode is Mode.AUTO_MISSION
+        said = (ex.current, len(ex.items), ex.mission_state(in_mission), in_mission)
+        if said != self._mission_said:
+            self._mission_said = said
+            self.broadcast("MISSION_CURRENT")
+
+    def ftp_refuse(self, link: UdpLink, msg) -> None:
+        """MAVLink FTP is not offered: every request gets a NAK at once, so a client (MAVProxy fetching
+        parameters) falls back to the plain protocol without waiting for its timeout."""
+        seq, session, opcode = struct.unpack_from("<HBB", bytes(msg.payload[:4]))
+        if opcode >= 128:  # an ACK or NAK is a reply, never a request
+            return
+        error = 10 if opcode in (3, 4) else 7  # FileNotFound for list/open, UnknownCommand for the rest
+        payload = struct.pack("<HBBBBBBIB", (seq + 1) % 65536, session, 129, 1, opcode, 0, 0, 0, error)
+        link.send(link.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                         list(payload.ljust(251, b"\0"))))
 
     def request_data_stream(self, stream_id: int, rate_hz: int, start: int) -> None:
         groups = list(DATA_STREAMS) if stream_id == M.MAV_DATA_STREAM_ALL else [stream_id]

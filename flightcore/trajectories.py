@@ -113,6 +113,10 @@ def _check_yaw_mode(obj: Any) -> bool:
 # --- phase and yaw helpers -------------------------------------------------------------------------------
 
 
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % _TWO_PI - math.pi
+
+
 def _phase(t: float, ramp: float) -> tuple[float, float, float]:
     """(s, ṡ, s̈) of the nominal time for a float t (see the module docstring)."""
     if ramp == 0.0:
@@ -280,7 +284,8 @@ class Transition(_Trajectory):
     Minimum-jerk quintic blend p = start + (end − start)·b(u), u = (t − t0)/duration,
     b = 10u³ − 15u⁴ + 6u⁵: it starts and ends at rest with zero acceleration, so position, velocity and
     acceleration are continuous (the NTSMC needs ÿ_ref). Peak speed is 1.875·|end − start|/duration.
-    Before t0 it holds ``start``, after t0 + duration it holds ``end``; yaw is held at ``yaw``.
+    Before t0 it holds ``start``, after t0 + duration it holds ``end``. Yaw is held at ``yaw``, or, with
+    ``yaw_end``, turns the shorter way to it on the same blend (yaw rate and acceleration exact too).
     """
 
     name: ClassVar[str] = "transition"
@@ -290,6 +295,7 @@ class Transition(_Trajectory):
     t0: float = 0.0
     duration: float = 1.0
     yaw: float = 0.0
+    yaw_end: float | None = None
 
     def __post_init__(self) -> None:
         _set_vector(self, "start", 3)
@@ -297,14 +303,20 @@ class Transition(_Trajectory):
         _set_number(self, "t0")
         _set_number(self, "duration", positive=True)
         _set_number(self, "yaw")
+        if self.yaw_end is not None:
+            _set_number(self, "yaw_end")
 
     @classmethod
-    def at_speed(cls, start, end, t0: float, speed_mps: float, yaw: float = 0.0) -> Transition:
-        """The transition whose peak speed is `speed_mps` (at least 0.1 s long)."""
+    def at_speed(cls, start, end, t0: float, speed_mps: float, yaw: float = 0.0,
+                 yaw_end: float | None = None, yaw_rate_radps: float = 0.8) -> Transition:
+        """The transition whose peak speed is `speed_mps` (at least 0.1 s long, and long enough that a turn
+        to `yaw_end` peaks at `yaw_rate_radps`)."""
         if not (math.isfinite(speed_mps) and speed_mps > 0.0):
             raise ValueError(f"Transition: speed_mps must be > 0, got {speed_mps!r}")
         dist = math.dist(start, end)
-        return cls(tuple(start), tuple(end), t0, max(0.1, 1.875 * dist / speed_mps), yaw)
+        turn = 0.0 if yaw_end is None else abs(_wrap(yaw_end - yaw))
+        duration = max(0.1, 1.875 * dist / speed_mps, 1.875 * turn / yaw_rate_radps)
+        return cls(tuple(start), tuple(end), t0, duration, yaw, yaw_end)
 
     def _eval(self, o: Ops, u):
         b = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
@@ -312,8 +324,13 @@ class Transition(_Trajectory):
         bdd = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (self.duration * self.duration)
         (sx, sy, sz), (ex, ey, ez) = self.start, self.end
         dx, dy, dz = ex - sx, ey - sy, ez - sz
+        if self.yaw_end is None:
+            yaw, yaw_d, yaw_dd = self.yaw, 0.0, 0.0
+        else:
+            turn = _wrap(self.yaw_end - self.yaw)
+            yaw, yaw_d, yaw_dd = self.yaw + turn * b, turn * bd, turn * bdd
         return Reference(sx + dx * b, sy + dy * b, sz + dz * b, dx * bd, dy * bd, dz * bd,
-                         dx * bdd, dy * bdd, dz * bdd, self.yaw, 0.0, 0.0)
+                         dx * bdd, dy * bdd, dz * bdd, yaw, yaw_d, yaw_dd)
 
     def at(self, t: float) -> Reference:
         u = (t - self.t0) / self.duration

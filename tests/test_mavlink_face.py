@@ -16,11 +16,11 @@ TIMEOUT_S = 30.0
 
 
 class Vehicle:
-    def __init__(self, spawn, tmp_path, instance=None, params=None):
+    def __init__(self, spawn, tmp_path, instance=None, params=None, speed=1):
         self.instance = free_instance() if instance is None else instance
         self.params = params or tmp_path / "params.json"
         self.log_dir = tmp_path / "logs"
-        self.proc = spawn(["up", "--speed", "1", "--instance", self.instance, "--params", self.params,
+        self.proc = spawn(["up", "--speed", speed, "--instance", self.instance, "--params", self.params,
                            "--log-dir", self.log_dir])
         self.mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + self.instance}", source_system=250)
         hb = self.mav.wait_heartbeat(timeout=TIMEOUT_S)
@@ -34,6 +34,25 @@ class Vehicle:
             if m is not None and predicate(m):
                 return m
         raise AssertionError(f"no {types} within {timeout} s:\n{self.proc.text()}")
+
+    def text(self, predicate, timeout=TIMEOUT_S) -> str:
+        """The next STATUSTEXT, its MAVLink 2 chunks joined (as a GCS shows it), that satisfies `predicate`."""
+        parts: dict[int, list[str]] = {}
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            m = self.mav.recv_match(type="STATUSTEXT", blocking=True, timeout=0.5)
+            if m is None:
+                continue
+            if m.id == 0:
+                whole = m.text
+            else:
+                parts.setdefault(m.id, []).append(m.text)
+                if len(m.text) == 50:
+                    continue
+                whole = "".join(parts.pop(m.id))
+            if predicate(whole):
+                return whole
+        raise AssertionError(f"no such STATUSTEXT within {timeout} s:\n{self.proc.text()}")
 
     def command(self, cmd, *params):
         p = list(params) + [0.0] * (7 - len(params))

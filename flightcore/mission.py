@@ -1,0 +1,193 @@
+"""Mission items: the wire form a client uploads, checked and turned into what the executor flies.
+
+`WireItem` keeps an item exactly as it came (MISSION_ITEM_INT's fields), so a download returns what was
+uploaded. `parse_item` checks one against the home point and the limits and gives either a `MissionItem`
+(local NWU metres, radians, seconds) or the MAV_MISSION_RESULT error with a reason a person can read.
+
+Frames: GLOBAL_RELATIVE_ALT_INT (altitude above home), GLOBAL_INT (altitude above mean sea level) and
+LOCAL_NED (x, y in 1e-4 m as MISSION_ITEM_INT carries them, z down from home). Items without a position
+(RTL, DO_CHANGE_SPEED) take any frame, as PX4 does. A NaN or zero latitude and longitude on take-off, land
+and loiter means "where the vehicle is".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as M
+
+from flightmath.geo import Home, geodetic_to_ned
+
+MAX_ITEMS = 2000
+MAX_DISTANCE_M = 10_000.0  # from home: further is a mistake in the file, not a flight plan
+MAX_ALTITUDE_M = 500.0
+MAX_HOLD_S = 3600.0
+MAX_SPEED_MPS = 20.0
+
+GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_INT,
+                 M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL)
+POSITION_FRAMES = (*GLOBAL_FRAMES, M.MAV_FRAME_LOCAL_NED)
+KINDS = {
+    M.MAV_CMD_NAV_WAYPOINT: "waypoint",
+    M.MAV_CMD_NAV_TAKEOFF: "takeoff",
+    M.MAV_CMD_NAV_LAND: "land",
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH: "rtl",
+    M.MAV_CMD_NAV_LOITER_TIME: "loiter",
+    M.MAV_CMD_DO_CHANGE_SPEED: "speed",
+}
+_NEEDS_POSITION = ("waypoint",)
+_MAY_HAVE_POSITION = ("waypoint", "takeoff", "land", "loiter")
+
+
+@dataclass(frozen=True, slots=True)
+class WireItem:
+    """MISSION_ITEM_INT's fields, as received (x, y: degrees·1e7 in global frames, metres·1e4 in local)."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+
+    @classmethod
+    def from_msg(cls, msg) -> WireItem:
+        """From MISSION_ITEM_INT, or from the legacy MISSION_ITEM (float coordinates)."""
+        x, y = msg.x, msg.y
+        if msg.get_type() == "MISSION_ITEM":
+            scale = 1e7 if msg.frame in GLOBAL_FRAMES else 1e4
+            x, y = _scaled(x, scale), _scaled(y, scale)
+        return cls(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1, msg.param2,
+                   msg.param3, msg.param4, int(x), int(y), msg.z)
+
+
+def _scaled(v: float, scale: float) -> int:
+    """A legacy float coordinate as MISSION_ITEM_INT's integer; NaN and overflow become an invalid marker."""
+    if not math.isfinite(v) or abs(v * scale) >= 2**31:
+        return 2**31 - 1
+    return int(round(v * scale))
+
+
+@dataclass(frozen=True, slots=True)
+class MissionItem:
+    """One item as flown, in the local NWU frame of home (m). `xy` None: where the vehicle is; `z` None:
+    the altitude it is at. `radius_m` None: NAV_ACC_RAD; `yaw_rad` None: keep the heading."""
+
+    kind: str  # waypoint, takeoff, land, rtl, loiter, speed
+    xy: tuple[float, float] | None = None
+    z: float | None = None
+    hold_s: float = 0.0
+    radius_m: float | None = None
+    yaw_rad: float | None = None
+    speed_mps: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Rejection:
+    result: int  # MAV_MISSION_RESULT
+    reason: str
+
+
+def parse_item(w: WireItem, home: Home, fence_hor_m: float = 0.0, fence_ver_m: float = 0.0):
+    """→ MissionItem, or Rejection (the MISSION_ACK error and why). Fences of 0 are no limit."""
+    kind = KINDS.get(w.command)
+    where = f"item {w.seq}"
+    if kind is None:
+        return Rejection(M.MAV_MISSION_UNSUPPORTED, f"{where}: command {w.command} not supported")
+    if kind in ("rtl", "speed"):
+        return _parse_plain(kind, w, where)
+    if w.frame not in POSITION_FRAMES:
+        return Rejection(M.MAV_MISSION_UNSUPPORTED_FRAME, f"{where}: frame {w.frame} not supported")
+
+    hold = w.param1 if kind in ("waypoint", "loiter") else 0.0
+    if not (math.isfinite(hold) and 0.0 <= hold <= MAX_HOLD_S):
+        return Rejection(M.MAV_MISSION_INVALID_PARAM1, f"{where}: hold time {hold} s is outside [0, {MAX_HOLD_S:g}]")
+    radius = None
+    if kind == "waypoint" and w.param2 != 0.0:
+        if not (math.isfinite(w.param2) and 0.0 < w.param2 <= 100.0):
+            return Rejection(M.MAV_MISSION_INVALID_PARAM2, f"{where}: acceptance radius {w.param2} m is outside (0, 100]")
+        radius = w.param2
+    yaw = None
+    if kind in ("waypoint", "takeoff", "land", "loiter") and not math.isnan(w.param4):
+        if not (math.isfinite(w.param4) and -360.0 <= w.param4 <= 360.0):
+            return Rejection(M.MAV_MISSION_INVALID_PARAM4, f"{where}: yaw {w.param4}° is outside [-360, 360]")
+        yaw = -math.radians(w.param4)  # a NED heading → NWU yaw
+
+    xy, z, problem = _position(kind, w, home)
+    if problem is not None:
+        return problem
+    if xy is not None:
+        dist = math.hypot(*xy)
+        limit = min(MAX_DISTANCE_M, fence_hor_m) if fence_hor_m > 0 else MAX_DISTANCE_M
+        if dist > limit:
+            return Rejection(M.MAV_MISSION_DENIED, f"{where}: {dist:.0f} m from home, beyond {limit:g} m")
+    if z is not None and kind != "land":
+        top = min(MAX_ALTITUDE_M, fence_ver_m) if fence_ver_m > 0 else MAX_ALTITUDE_M
+        low = 0.5 if kind == "takeoff" else 0.0
+        if not (math.isfinite(z) and low <= z <= top):
+            return Rejection(M.MAV_MISSION_INVALID_PARAM7,
+                             f"{where}: altitude {z:.1f} m above home is outside [{low:g}, {top:g}]")
+    if kind == "takeoff" and z is None:
+        return Rejection(M.MAV_MISSION_INVALID_PARAM7, f"{where}: take-off needs an altitude")
+    if kind == "land":
+        z = None
+    return MissionItem(kind, xy, z, hold, radius, yaw)
+
+
+def _parse_plain(kind: str, w: WireItem, where: str):
+    if kind == "rtl":
+        return MissionItem("rtl")
+    speed = w.param2
+    if not (math.isfinite(speed) and (speed == -1.0 or 0.0 < speed <= MAX_SPEED_MPS)):
+        return Rejection(M.MAV_MISSION_INVALID_PARAM2, f"{where}: speed {speed} m/s is outside (0, {MAX_SPEED_MPS:g}]")
+    return MissionItem("speed", speed_mps=None if speed == -1.0 else speed)
+
+
+def _position(kind: str, w: WireItem, home: Home):
+    """→ (xy NWU or None, z above home or None, Rejection or None)."""
+    if w.frame == M.MAV_FRAME_LOCAL_NED:
+        n, e = w.x / 1e4, w.y / 1e4
+        here = kind != "waypoint" and n == 0.0 and e == 0.0
+        z = -w.z if math.isfinite(w.z) else None
+        if z is None and kind == "waypoint":
+            return None, None, Rejection(M.MAV_MISSION_INVALID_PARAM7, f"item {w.seq}: a waypoint needs an altitude")
+        return (None if here else (n, -e)), z, None
+    unset = w.x == 0 and w.y == 0 or w.x == 2**31 - 1
+    if unset and kind not in _NEEDS_POSITION:
+        xy = None
+    else:
+        lat, lon = w.x / 1e7, w.y / 1e7
+        if not -90.0 <= lat <= 90.0:
+            return None, None, Rejection(M.MAV_MISSION_INVALID_PARAM5_X,
+                                         f"item {w.seq}: latitude {lat}° is outside [-90, 90]")
+        if not -180.0 <= lon <= 180.0:
+            return None, None, Rejection(M.MAV_MISSION_INVALID_PARAM6_Y,
+                                         f"item {w.seq}: longitude {lon}° is outside [-180, 180]")
+        n, e, _ = geodetic_to_ned(home, lat, lon, home.alt_m)
+        xy = (n, -e)
+    relative = w.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT)
+    if math.isnan(w.z):
+        z = None
+    else:
+        z = w.z if relative else w.z - home.alt_m
+    if z is None and kind == "waypoint":
+        return None, None, Rejection(M.MAV_MISSION_INVALID_PARAM7, f"item {w.seq}: a waypoint needs an altitude")
+    return xy, z, None
+
+
+def parse_mission(items: list[WireItem], home: Home, fence_hor_m: float = 0.0, fence_ver_m: float = 0.0):
+    """→ (tuple of MissionItem, None) or (None, Rejection) for the first item that fails."""
+    out = []
+    for w in items:
+        parsed = parse_item(w, home, fence_hor_m, fence_ver_m)
+        if isinstance(parsed, Rejection):
+            return None, parsed
+        out.append(parsed)
+    return tuple(out), None

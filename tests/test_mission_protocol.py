@@ -1,0 +1,274 @@
+"""The mission protocol with real pymavlink clients over loopback UDP: upload, download, clear, set-current,
+bad items, a lossy link, and a whole mission flown from take-off to the touchdown after the RTL."""
+
+import math
+import socket
+import struct
+import threading
+import time
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as M
+from test_mavlink_face import TIMEOUT_S, Vehicle
+
+from flightmath.geo import Home, ned_to_geodetic
+
+REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+
+
+def item(seq, command, n=0.0, e=0.0, z=3.0, home=None, frame=REL, p1=0.0, p2=0.0, p4=math.nan):
+    lat, lon, _ = ned_to_geodetic(home, n, e, 0.0)
+    return (seq, frame, command, 0, 1, p1, p2, 0.0, p4, int(round(lat * 1e7)), int(round(lon * 1e7)), z)
+
+
+def home_of(v) -> Home:
+    h = v.recv("HOME_POSITION")
+    return Home(h.latitude / 1e7, h.longitude / 1e7, h.altitude / 1000.0)
+
+
+def upload(mav, items, timeout=TIMEOUT_S, legacy=False):
+    """A client as MAVSDK and QGC are: answer each request, resend the count when nothing comes → the ACK."""
+    target = mav.target_system
+    mav.mav.mission_count_send(target, 1, len(items), 0)
+    deadline, last = time.monotonic() + timeout, time.monotonic()
+    while time.monotonic() < deadline:
+        m = mav.recv_match(type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], blocking=True,
+                           timeout=0.3)
+        if m is None:
+            if time.monotonic() - last > 1.5:  # nothing asked for a while: say the count again
+                mav.mav.mission_count_send(target, 1, len(items), 0)
+                last = time.monotonic()
+            continue
+        last = time.monotonic()
+        if m.get_type() == "MISSION_ACK":
+            return m.type
+        it = items[m.seq]
+        if legacy:  # the old float message: degrees, not degrees·1e7
+            mav.mav.mission_item_send(target, 1, it[0], it[1], it[2], it[3], it[4], *it[5:9], it[9] / 1e7,
+                                      it[10] / 1e7, it[11])
+        else:
+            mav.mav.mission_item_int_send(target, 1, *it)
+    raise AssertionError("no MISSION_ACK")
+
+
+def download(mav, timeout=TIMEOUT_S, legacy=False):
+    target = mav.target_system
+    mav.mav.mission_request_list_send(target, 1)
+    count, got = None, {}
+    deadline, asked = time.monotonic() + timeout, 0.0
+    while time.monotonic() < deadline:
+        if count is None and time.monotonic() - asked > 1.0:
+            mav.mav.mission_request_list_send(target, 1)
+            asked = time.monotonic()
+        elif count is not None and len(got) < count and time.monotonic() - asked > 0.5:
+            seq = min(set(range(count)) - set(got))
+            (mav.mav.mission_request_send if legacy else mav.mav.mission_request_int_send)(target, 1, seq)
+            asked = time.monotonic()
+        if count is not None and len(got) == count:
+            mav.mav.mission_ack_send(target, 1, M.MAV_MISSION_ACCEPTED)
+            return [got[i] for i in range(count)]
+        m = mav.recv_match(type=["MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM"], blocking=True, timeout=0.2)
+        if m is None:
+            continue
+        if m.get_type() == "MISSION_COUNT" and count is None:
+            count, asked = m.count, 0.0
+        elif m.get_type() == "MISSION_ITEM_INT":
+            got[m.seq] = (m.seq, m.frame, m.command, m.current, m.autocontinue, m.param1, m.param2, m.param3,
+                          m.param4, m.x, m.y, m.z)
+            asked = 0.0
+        elif m.get_type() == "MISSION_ITEM":
+            raise AssertionError("the vehicle answered with the legacy MISSION_ITEM")
+    raise AssertionError(f"download incomplete: count {count}, items {sorted(got)}")
+
+
+def same(a, b):
+    return all((x == y) or (isinstance(x, float) and math.isnan(x) and math.isnan(y)) or
+               (isinstance(x, float) and x == pytest.approx(y, rel=1e-6)) for x, y in zip(a, b, strict=True))
+
+
+@pytest.fixture
+def vehicle(spawn, tmp_path):
+    v = Vehicle(spawn, tmp_path)
+    yield v
+    v.close()
+
+
+def test_upload_download_clear_round_trip(vehicle):
+    mav, home = vehicle.mav, home_of(vehicle)
+    plan = [item(0, M.MAV_CMD_NAV_TAKEOFF, z=3.0, home=home),
+            item(1, M.MAV_CMD_NAV_WAYPOINT, 10.0, 5.0, 4.0, home, p1=1.0, p2=0.5, p4=90.0),
+            item(2, M.MAV_CMD_DO_CHANGE_SPEED, home=home, frame=M.MAV_FRAME_MISSION, p2=3.0),
+            item(3, M.MAV_CMD_NAV_LOITER_TIME, -5.0, 0.0, 5.0, home, frame=M.MAV_FRAME_GLOBAL_INT, p1=2.0)
+            [:11] + (home.alt_m + 5.0,),
+            (4, M.MAV_FRAME_LOCAL_NED, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, math.nan, 20_000, -30_000, -2.0),
+            item(5, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, home=home, frame=M.MAV_FRAME_MISSION)]
+    assert upload(mav, plan) == M.MAV_MISSION_ACCEPTED
+    vehicle.recv("STATUSTEXT", lambda m: "mission of 6 items accepted" in m.text)
+    current = vehicle.recv("MISSION_CURRENT", lambda m: m.total == 6)
+    assert (current.seq, current.mission_state) == (0, M.MISSION_STATE_NOT_STARTED)
+    for legacy in (False, True):  # a legacy MISSION_REQUEST is answered with MISSION_ITEM_INT too
+        back = download(mav, legacy=legacy)
+        assert len(back) == 6 and all(same(a, b) for a, b in zip(plan, back, strict=True)), back
+    # A legacy uploader (MISSION_ITEM, float degrees) is understood too.
+    assert upload(mav, plan[:2], legacy=True) == M.MAV_MISSION_ACCEPTED
+    back = download(mav)
+    # float32 degrees carry ~4e-6° (0.4 m) at this latitude: the very reason MISSION_ITEM_INT exists
+    assert len(back) == 2 and abs(back[1][9] - plan[1][9]) <= 40 and abs(back[1][10] - plan[1][10]) <= 40
+    mav.mav.mission_clear_all_send(mav.target_system, 1)
+    assert vehicle.recv("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    assert download(mav) == []
+    assert vehicle.recv("MISSION_CURRENT").mission_state == M.MISSION_STATE_NO_MISSION
+    # Fence and rally lists are empty (QGC asks for them on connecting); uploading one is unsupported.
+    mav.mav.mission_request_list_send(mav.target_system, 1, M.MAV_MISSION_TYPE_FENCE)
+    assert vehicle.recv("MISSION_COUNT", lambda m: m.mission_type == M.MAV_MISSION_TYPE_FENCE).count == 0
+    mav.mav.mission_count_send(mav.target_system, 1, 3, M.MAV_MISSION_TYPE_RALLY)
+    assert vehicle.recv("MISSION_ACK").type == M.MAV_MISSION_UNSUPPORTED
+
+
+def test_a_bad_item_rejects_the_upload_and_keeps_the_old_mission(vehicle):
+    mav, home = vehicle.mav, home_of(vehicle)
+    good = [item(0, M.MAV_CMD_NAV_TAKEOFF, z=3.0, home=home), item(1, M.MAV_CMD_NAV_WAYPOINT, 5.0, 0.0, 3.0, home)]
+    assert upload(mav, good) == M.MAV_MISSION_ACCEPTED
+    bad_cases = [
+        (item(1, M.MAV_CMD_NAV_WAYPOINT, 5.0, 0.0, -20.0, home), M.MAV_MISSION_INVALID_PARAM7, "altitude"),
+        (item(1, M.MAV_CMD_NAV_WAYPOINT, 50_000.0, 0.0, 3.0, home), M.MAV_MISSION_DENIED, "from home"),
+        (item(1, 31000, home=home), M.MAV_MISSION_UNSUPPORTED, "not supported"),
+        (item(1, M.MAV_CMD_NAV_WAYPOINT, home=home, frame=M.MAV_FRAME_BODY_NED), M.MAV_MISSION_UNSUPPORTED_FRAME,
+         "frame"),
+        (item(1, M.MAV_CMD_NAV_WAYPOINT, 5.0, 0.0, 3.0, home, p1=math.nan), M.MAV_MISSION_INVALID_PARAM1, "hold"),
+        ((1, REL, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, math.nan, 91 * 10**7, 0, 3.0), M.MAV_MISSION_INVALID_PARAM5_X,
+         "latitude"),
+    ]
+    for bad, result, words in bad_cases:
+        plan = [good[0], bad, (2,) + good[1][1:]]
+        assert upload(mav, plan) == result, words
+        assert words in vehicle.text(lambda t: "mission refused" in t)
+        back = download(mav)
+        assert len(back) == 2 and all(same(a, b) for a, b in zip(good, back, strict=True))
+    mav.mav.mission_count_send(mav.target_system, 1, 60_000, 0)
+    assert vehicle.recv("MISSION_ACK").type == M.MAV_MISSION_NO_SPACE
+    assert len(download(mav)) == 2
+
+
+class LossyProxy:
+    """Sits on the API link's client port (14540 + I) and drops every third datagram, in each direction."""
+
+    def __init__(self, instance: int):
+        self.vehicle_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.vehicle_side.bind(("127.0.0.1", 14540 + instance))
+        self.client_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.client_side.bind(("127.0.0.1", 0))
+        self.port = self.client_side.getsockname()[1]
+        self.vehicle_addr, self.client_addr = ("127.0.0.1", 14580 + instance), None
+        self.passed = self.dropped = 0
+        self.running = True
+        self.threads = [threading.Thread(target=self._pump, args=(a, b), daemon=True)
+                        for a, b in ((self.vehicle_side, self.client_side), (self.client_side, self.vehicle_side))]
+        for t in self.threads:
+            t.start()
+
+    def _pump(self, src, dst):
+        n = 0
+        src.settimeout(0.1)
+        while self.running:
+            try:
+                data, addr = src.recvfrom(65536)
+            except (TimeoutError, OSError):
+                continue
+            if src is self.client_side:
+                self.client_addr = addr
+            to = self.vehicle_addr if src is self.client_side else self.client_addr
+            n += 1
+            if n % 3 == 0 or to is None:
+                self.dropped += 1
+                continue
+            self.passed += 1
+            dst.sendto(data, to)
+
+    def close(self):
+        self.running = False
+        for t in self.threads:
+            t.join()
+        self.vehicle_side.close()
+        self.client_side.close()
+
+
+def test_upload_and_download_complete_over_a_link_that_drops_every_third_datagram(spawn, tmp_path):
+    from sim_instances import free_instance
+
+    instance = free_instance()
+    proxy = LossyProxy(instance)
+    try:
+        proc = spawn(["up", "--speed", "1", "--instance", instance, "--params", tmp_path / "p.json",
+                      "--log-dir", tmp_path / "logs"])
+        mav = mavutil.mavlink_connection(f"udpout:127.0.0.1:{proxy.port}", source_system=250)
+        deadline = time.monotonic() + TIMEOUT_S
+        while mav.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is None:
+            mav.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)  # so the proxy knows us
+            assert time.monotonic() < deadline, proc.text()
+        mav.target_system = 1 + instance
+        h = mav.recv_match(type="HOME_POSITION", blocking=True, timeout=TIMEOUT_S)
+        home = Home(h.latitude / 1e7, h.longitude / 1e7, h.altitude / 1000.0)
+        plan = [item(0, M.MAV_CMD_NAV_TAKEOFF, z=3.0, home=home)] + [
+            item(i, M.MAV_CMD_NAV_WAYPOINT, 3.0 * i, -2.0 * i, 3.0 + i % 3, home) for i in range(1, 25)]
+        assert upload(mav, plan, timeout=90) == M.MAV_MISSION_ACCEPTED
+        back = download(mav, timeout=90)
+        assert len(back) == 25 and all(same(a, b) for a, b in zip(plan, back, strict=True))
+        assert proxy.dropped > 30  # the loss was real
+        mav.close()
+    finally:
+        proxy.close()
+
+
+def test_set_current_jumps_and_mission_start_flies_from_there(vehicle):
+    mav, home = vehicle.mav, home_of(vehicle)
+    plan = [item(0, M.MAV_CMD_NAV_TAKEOFF, z=3.0, home=home), item(1, M.MAV_CMD_NAV_WAYPOINT, 5.0, 0.0, 3.0, home),
+            item(2, M.MAV_CMD_NAV_WAYPOINT, 5.0, 5.0, 3.0, home)]
+    assert upload(mav, plan) == M.MAV_MISSION_ACCEPTED
+    mav.mav.mission_set_current_send(mav.target_system, 1, 2)
+    assert vehicle.recv("MISSION_CURRENT", lambda m: m.seq == 2).total == 3
+    mav.mav.mission_set_current_send(mav.target_system, 1, 7)  # no such item: unchanged, and said
+    assert vehicle.recv("MISSION_CURRENT").seq == 2
+    vehicle.recv("STATUSTEXT", lambda m: "no item 7" in m.text)
+    assert vehicle.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 9).result == M.MAV_RESULT_DENIED
+    assert vehicle.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 1).result == M.MAV_RESULT_ACCEPTED
+    assert vehicle.recv("MISSION_CURRENT", lambda m: m.seq == 1).mission_state == M.MISSION_STATE_NOT_STARTED
+
+
+def test_take_off_mission_rtl_land_and_disarm_with_every_item_reached(spawn, tmp_path):
+    v = Vehicle(spawn, tmp_path, speed=3)
+    mav, home = v.mav, home_of(v)
+    mav.mav.param_set_send(mav.target_system, 1, b"RTL_RETURN_ALT", 4.0, M.MAV_PARAM_TYPE_REAL32)
+    v.recv("PARAM_VALUE", lambda m: m.param_id == "RTL_RETURN_ALT")
+    plan = [item(0, M.MAV_CMD_NAV_TAKEOFF, z=3.0, home=home),
+            item(1, M.MAV_CMD_NAV_WAYPOINT, 8.0, 0.0, 3.0, home, p2=0.5),
+            item(2, M.MAV_CMD_DO_CHANGE_SPEED, home=home, frame=M.MAV_FRAME_MISSION, p2=2.0),
+            item(3, M.MAV_CMD_NAV_WAYPOINT, 8.0, 6.0, 4.0, home, p1=1.0),
+            item(4, M.MAV_CMD_NAV_LOITER_TIME, 0.0, 6.0, 3.0, home, p1=1.0),
+            item(5, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, home=home, frame=M.MAV_FRAME_MISSION)]
+    assert upload(mav, plan) == M.MAV_MISSION_ACCEPTED
+    mav.arducopter_arm()
+    mav.motors_armed_wait()
+    assert v.command(M.MAV_CMD_MISSION_START, 0, 0).result == M.MAV_RESULT_ACCEPTED
+    reached, states, seqs = [], set(), []
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline:
+        m = mav.recv_match(type=["MISSION_ITEM_REACHED", "MISSION_CURRENT", "HEARTBEAT", "LOCAL_POSITION_NED"],
+                           blocking=True, timeout=0.5)
+        if m is None:
+            continue
+        if m.get_type() == "MISSION_ITEM_REACHED":
+            reached.append(m.seq)
+        elif m.get_type() == "MISSION_CURRENT":
+            states.add(m.mission_state)
+            seqs.append(m.seq)
+        elif m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1 and reached[-1:] == [5] \
+                and not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED:
+            break
+    assert reached == [0, 1, 2, 3, 4, 5], (reached, v.proc.text())
+    assert M.MISSION_STATE_ACTIVE in states and M.MISSION_STATE_COMPLETE in states
+    assert seqs == sorted(seqs) and seqs[-1] == 5
+    assert not mav.motors_armed(), v.proc.text()  # RTL flew home, landed, and disarmed by itself
+    pos = v.recv("LOCAL_POSITION_NED")
+    assert math.hypot(pos.x, pos.y) < 0.5 and pos.z > -0.1
