@@ -21,8 +21,10 @@ STATUS_PERIOD_S = 5.0  # wall-clock seconds between status lines (printed betwee
 
 class CoreLoop:
     def __init__(self, core: FlightCore, link: SimLink, exit_on_sim_loss: bool = False, out=None,
-                 busy_poll: bool = False, status_period_s: float | None = STATUS_PERIOD_S, face=None):
+                 busy_poll: bool = False, status_period_s: float | None = STATUS_PERIOD_S, face=None,
+                 flog=None):
         self.core, self.link = core, link
+        self.flog = flog  # flightcore.flightlog.FlightLog: a record after every tick, or None
         self.exit_on_sim_loss = exit_on_sim_loss
         self.busy_poll = busy_poll
         self.face = face
@@ -70,6 +72,8 @@ class CoreLoop:
             except SimLinkClosed as e:
                 self.say(f"lost the simulator at t = {(self.core.last_t_us or 0) / 1e6:.3f} s ({e})")
                 self.link.close()
+                if self.flog is not None:  # nothing ticks while we wait: the log is whole up to here
+                    self.flog.flush()
                 if self.exit_on_sim_loss:
                     return EXIT_SIM_LOST
                 continue
@@ -77,7 +81,7 @@ class CoreLoop:
         return 0
 
     def _serve(self) -> None:
-        link, core, stats = self.link, self.core, self.stats
+        link, core, stats, flog = self.link, self.core, self.stats, self.flog
         perf = time.perf_counter_ns
         while self.running:
             for t_us, measured in link.states(0.5, self.busy_poll):
@@ -93,6 +97,8 @@ class CoreLoop:
                 link.send(t_us, commands, core.armed)
                 self._answered_t, self._answer = t_us, commands
                 stats.record(start, perf())
+                if flog is not None:  # after the answer is out and the tick timed: ≈ 1.5 µs
+                    flog.record(t_us, measured, commands)
                 self._measured = measured
                 while core.events:  # reported here, between ticks: the tick itself never prints
                     event = core.events.popleft()

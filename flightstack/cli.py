@@ -17,6 +17,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     launcher.add_parser(sub)
     processes.add_parsers(sub)
+    __import__("flightstack.logview").logview.add_parser(sub)  # `flightstack log`
     experiment_command.add_parsers(sub)
     return parser
 

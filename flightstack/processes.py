@@ -65,7 +65,8 @@ def add_parsers(sub) -> None:
                    help="parameter file (default: $XDG_DATA_HOME/flightstack/instance-I/params.json)")
     c.add_argument("--no-mavlink", action="store_true", help="no MAVLink links (GCS 18570 + I, API 14580 + I)")
     c.add_argument("--log-dir", type=Path, default=None,
-                   help="where each run's GCS-link .tlog goes (default: $XDG_DATA_HOME/flightstack/instance-I/logs)")
+                   help="where each run's logs go: the GCS link's .tlog and the 1 kHz tick's .corelog "
+                        "(default: $XDG_DATA_HOME/flightstack/instance-I/logs)")
     c.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
     c.add_argument("--busy-poll", action="store_true", help="spin on the socket instead of sleeping (a CPU each)")
     c.set_defaults(handler=run_core)
@@ -86,7 +87,7 @@ def new_tlog_path(log_dir: Path) -> Path:
     log_dir.mkdir(parents=True, exist_ok=True)
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     path, n = log_dir / f"{stamp}.tlog", 1
-    while path.exists():
+    while path.exists() or path.with_suffix(".corelog").exists():  # the run's .corelog shares the name
         path, n = log_dir / f"{stamp}_{n}.tlog", n + 1
     return path
 
@@ -175,16 +176,29 @@ def run_core(args) -> int:
     commander = Commander(start_requests=(Arm(), Takeoff(args.hover)) if args.hover is not None else ())
     core = FlightCore(args.controller, GAIN_SETS[args.config], Airframe(), commander,
                       thrust_reversible=args.config == "paper")
-    face = None
+    from flightcore.flightlog import FlightLog
+
+    face, tlog = None, None
+    log_dir = args.log_dir or instance_dir(args.instance) / "logs"
     if not args.no_mavlink:
         try:
-            tlog = new_tlog_path(args.log_dir or instance_dir(args.instance) / "logs")
+            tlog = new_tlog_path(log_dir)
             face = MavlinkFace(args.instance, core, params, DEFAULT_HOME, tlog_path=tlog)
             print(f"core: MAVLink on udp {18570 + args.instance} → 14550 (GCS) and {14580 + args.instance} → "
                   f"{14540 + args.instance} (API); GCS traffic logged to {tlog}", file=sys.stderr)
         except OSError as e:
             return _fail("core", str(e))
-    loop = CoreLoop(core, SimLink(args.instance), args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face)
+    try:  # the core's own 1 kHz log, every run, next to the .tlog and named as it is
+        meta = {"instance": args.instance, "controller": args.controller, "config": args.config,
+                "hover_m": args.hover, "tick_us": 1000, "tlog": tlog.name if tlog else None}
+        flog = FlightLog((tlog or new_tlog_path(log_dir)).with_suffix(".corelog"), meta=meta, core=core)
+    except OSError as e:
+        if face is not None:
+            face.close()
+        return _fail("core", f"cannot write the tick log: {e}")
+    print(f"core: each tick logged to {flog.path}", file=sys.stderr)
+    loop = CoreLoop(core, SimLink(args.instance), args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face,
+                    flog=flog)
     install_stop_handlers()
     gc.freeze()
     code = 0
@@ -194,6 +208,7 @@ def run_core(args) -> int:
         pass
     finally:
         loop.link.close()
+        flog.close()  # pending records and the END record: a log of a clean stop is whole
         if face is not None:
             face.close()
         loop.say(f"stopped; {loop.stats.text()}; non-finite outputs {core.nonfinite}")
