@@ -105,7 +105,7 @@ class CoreLoop:
                     self.say(event)
                     if self.face is not None:
                         self.face.statustext(event)
-                if self.face is not None and core.ticks % FACE_DIVISOR == 0:
+                if self.face is not None and (core.ticks % FACE_DIVISOR == 0 or self.face.busy):
                     self.face.service(t_us, measured)
             now = time.perf_counter()
             if self.status_period_s and now >= self._next_status:

@@ -31,6 +31,9 @@ class Tlog:
             self._f.close()
 
 
+MAX_DATAGRAMS = 32  # per link and call
+
+
 class UdpLink:
     def __init__(self, name: str, local_port: int, remote: tuple[str, int], system_id: int, host: str = "127.0.0.1",
                  tlog: Tlog | None = None):
@@ -52,9 +55,11 @@ class UdpLink:
         self.bad_frames = 0
 
     def receive(self) -> list:
-        """Every message waiting now (each datagram parsed on its own; bad frames counted, not raised)."""
+        """The messages of up to MAX_DATAGRAMS waiting datagrams (each parsed on its own; bad frames counted,
+        not raised). The bound keeps a flood from starving the ticks: the rest waits in the socket's buffer,
+        and what overflows it is dropped by the kernel, as on any UDP link."""
         out = []
-        while True:
+        for _ in range(MAX_DATAGRAMS):
             try:
                 data, addr = self.sock.recvfrom(65536)
             except BlockingIOError:
@@ -78,6 +83,7 @@ class UdpLink:
                 # boundaries): drop it, or it would swallow the next sender's good frame.
                 self.bad_frames += 1
                 self._parser = new_mavlink(self._system_id, 1)
+        return out
 
     def send(self, msg) -> None:
         data = msg.pack(self.mav)
