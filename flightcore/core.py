@@ -41,6 +41,8 @@ class FlightCore:
         self.nonfinite = 0
         self.last_t_us: int | None = None
         self.commands = (0.0, 0.0, 0.0, 0.0)
+        self.reference = None  # what the last armed tick tracked, and the wrench it asked for (logs, telemetry)
+        self.wrench = (0.0, 0.0, 0.0, 0.0)
         self.armed = False
         self._saturated = False
         self._w_g = 0.0
@@ -84,8 +86,8 @@ class FlightCore:
             self.commands = (0.0, 0.0, 0.0, 0.0)
             return self.commands
 
-        ref = self.commander.reference.at(t)
-        wrench = self.controller.update(VehicleState(*measured, self._w_g), ref, dt, self._saturated)
+        ref = self.reference = self.commander.reference.at(t)
+        wrench = self.wrench = self.controller.update(VehicleState(*measured, self._w_g), ref, dt, self._saturated)
         commands = self._mix(wrench)
         if not all(math.isfinite(c) for c in commands):
             self.nonfinite += 1

@@ -22,10 +22,8 @@ SIGKILL therefore loses at most the last unwritten chunk; `close` writes what is
 record, and reports a cut-off last record (a byte count that is not a whole number of records) and a
 missing END record.
 
-FlightCore keeps neither the reference nor the wrench of a tick, and recomputing the reference after the
-tick would cost more than the whole log (a periodic curve is several µs), so `attach` taps the controller's
-`update`: a thin wrapper that keeps the two arguments it needs (about 0.1 µs). `set_controller` replaces
-the controller; `record` notices and taps the new one.
+The reference and the wrench come from what FlightCore keeps of its last tick (`core.reference`,
+`core.wrench`): recomputing the reference after the tick would cost more than the whole log.
 
 A core reset (a new simulator, time going back) continues the same file: t_us goes back, and the reader
 counts the restarts and splits the run into segments there.
@@ -105,9 +103,6 @@ class FlightLog:
         text += b" " * (-(len(MAGIC) + 6 + len(text)) % 8)
         self._write(MAGIC + struct.pack("<HI", FORMAT_VERSION, len(text)) + text)
         self.core = None
-        self._tapped = None
-        self._ref = None
-        self._wrench = _ZERO4
         self._nonfinite = 0
         if core is not None:
             self.attach(core)
@@ -117,34 +112,19 @@ class FlightLog:
     def attach(self, core) -> None:
         self.core = core
         self._nonfinite = core.nonfinite
-        self._tap(core.controller)
-
-    def _tap(self, controller) -> None:
-        inner = type(controller).update.__get__(controller)
-        log = self
-
-        def update(state, ref, dt, saturated=False):
-            log._ref = ref
-            w = log._wrench = inner(state, ref, dt, saturated)
-            return w
-
-        controller.update = update  # an instance attribute shadows the method: only this controller
-        self._tapped = controller
 
     def record(self, t_us: int, m: tuple, u: tuple) -> None:
         """One record for the tick just run at t_us (measured state m, commands u). Call between ticks."""
         core = self.core
         c = core.controller
-        if c is not self._tapped:
-            self._tap(c)
         flags = 0
         if core.armed:
             flags = ARMED | (SATURATED if core._saturated else 0)
-            r = self._ref
+            r = core.reference
             ref = (r[0], r[1], r[2], r[9]) if r is not None else _NAN4
             sp = c.attitude_sp
             sp = (sp[0], sp[1])
-            w = self._wrench
+            w = core.wrench
         else:
             ref, sp, w = _NAN4, _NAN2, _ZERO4
         if core.nonfinite != self._nonfinite:
@@ -287,9 +267,8 @@ def new_log_path(log_dir: Path, stem: str | None = None) -> Path:
 
 
 def _bench(n: int = 200_000, repeats: int = 7) -> None:
-    """µs a tick that the log costs, best of `repeats` (the machine is shared and noisy): `record` alone
-    after a real FlightCore tick (NTSMC, armed, taking off; chunk writes included), and the controller tap
-    inside the tick (ticks with a tapped controller against ticks without)."""
+    """µs a tick that `record` costs after a real FlightCore tick (NTSMC, armed, taking off; chunk writes
+    included), best of `repeats` (the machine is shared and noisy)."""
     import tempfile
 
     from flightcore.commander import Arm, Commander, Takeoff
@@ -299,23 +278,9 @@ def _bench(n: int = 200_000, repeats: int = 7) -> None:
 
     m = (0.01, -0.02, 0.5, 0.0, 0.0, 0.1, 0.01, -0.01, 0.0, 0.0, 0.0, 0.0)
 
-    def new_core():
-        return FlightCore("ntsmc", GAIN_SETS["realistic"], Airframe(),
-                          Commander(start_requests=(Arm(), Takeoff(2.0))), thrust_reversible=False)
-
-    def ticks(tapped: bool) -> float:
-        core = new_core()
-        with tempfile.TemporaryDirectory() as d, FlightLog(Path(d) / "b.corelog") as log:
-            if tapped:
-                log.attach(core)
-            tick = core.tick
-            t0 = time.perf_counter()
-            for k in range(1, n + 1):
-                tick(k * 1000, m)
-            return (time.perf_counter() - t0) / n * 1e6
-
     def records() -> float:
-        core = new_core()
+        core = FlightCore("ntsmc", GAIN_SETS["realistic"], Airframe(),
+                          Commander(start_requests=(Arm(), Takeoff(2.0))), thrust_reversible=False)
         with tempfile.TemporaryDirectory() as d, FlightLog(Path(d) / "b.corelog", core=core) as log:
             u = core.tick(1000, m)
             rec = log.record
@@ -325,10 +290,8 @@ def _bench(n: int = 200_000, repeats: int = 7) -> None:
             return (time.perf_counter() - t0) / n * 1e6
 
     rec = min(records() for _ in range(repeats))
-    bare = min(ticks(False) for _ in range(repeats))
-    tapped = min(ticks(True) for _ in range(repeats))
-    print(f"record {rec:.2f} µs a tick (chunk writes included); tick {bare:.2f} µs bare, {tapped:.2f} µs with "
-          f"the controller tapped ({tapped - bare:+.2f} µs); {RECORD.size} B a record, {n} calls, best of {repeats}")
+    print(f"record {rec:.2f} µs a tick (chunk writes included); {RECORD.size} B a record, {n} calls, "
+          f"best of {repeats}")
 
 
 if __name__ == "__main__":

@@ -128,7 +128,7 @@ def test_record_after_real_ticks_holds_the_tick(tmp_path):
     assert np.all(np.isfinite(d["sigma_z"][:299])) and np.all(np.isnan(d["sigma_z"][300:]))  # px4pid: none
     assert int(d["mode"][0]) == 2  # AUTO.TAKEOFF
     # The wrench logged is what the controller demanded of the mixer at that tick.
-    assert d["thrust"][-1] == np.float32(log._wrench[0])
+    assert d["thrust"][-1] == np.float32(core.wrench[0])
 
 
 def test_record_while_disarmed(tmp_path):
