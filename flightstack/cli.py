@@ -19,6 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
     processes.add_parsers(sub)
     __import__("flightstack.logview").logview.add_parser(sub)  # `flightstack log`
     experiment_command.add_parsers(sub)
+    __import__("flightstack.fly").fly.add_parser(sub)  # `flightstack fly FILE`
     return parser
 
 

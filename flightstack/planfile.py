@@ -1,0 +1,346 @@
+"""Mission files: QGroundControl `.plan` (JSON) and `QGC WPL 110` waypoint text files, read into and written
+from MISSION_ITEM_INT fields.
+
+The home line of a WPL 110 file. The format comes from ArduPilot, whose mission keeps home at seq 0, so the
+file's first line (seq 0) is home. PX4 has no home item in its mission: QGroundControl, loading a WPL 110
+file, makes line 0 the planned home position and uploads lines 1 … N as mission items 0 … N−1, moving
+DO_JUMP targets down by one (MissionController::_loadTextMissionFile; PlanManager when it writes to a PX4).
+MAVProxy's `wp load` (pymavlink's MAVWPLoader) uploads every line as it is, line 0 as item 0, which suits
+ArduPilot and would make a PX4 fly to home first. This vehicle is a PX4, so we do what QGroundControl does:
+line 0 is home and is not uploaded. A `QGC WPL 120` file (old QGroundControl) has no home line; all its
+lines are items. Writing a WPL file puts home (or zeros when unknown) back on line 0, so ArduPilot tools read
+it as they expect.
+
+A `.plan` file's mission.items are SimpleItems (command, frame, params[7], autoContinue); ComplexItems
+(surveys, corridor scans, structure scans) are refused with their names, since flying them would need
+QGroundControl's pattern generator. DO_JUMP's param1 is a doJumpId there and becomes the target's seq.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as M
+
+GLOBAL_FRAMES = frozenset({M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_INT,
+                           M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+                           M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
+LOCAL_FRAMES = frozenset({M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_ENU, M.MAV_FRAME_LOCAL_OFFSET_NED,
+                          M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED, M.MAV_FRAME_BODY_FRD,
+                          M.MAV_FRAME_LOCAL_FRD, M.MAV_FRAME_LOCAL_FLU})
+KNOWN_FRAMES = frozenset(M.enums["MAV_FRAME"]) - {max(M.enums["MAV_FRAME"])}  # without the _ENUM_END entry
+DO_JUMP = M.MAV_CMD_DO_JUMP
+PLAN_VERSION, MISSION_VERSION = 1, 2
+
+
+@dataclass(frozen=True, slots=True)
+class MissionItem:
+    """The fields of one MISSION_ITEM_INT (its seq is its index in the mission). x and y are degrees × 1e7
+    in global frames, metres × 1e4 in local frames and param5/param6 as whole numbers otherwise."""
+
+    command: int
+    frame: int = M.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    x: int = 0
+    y: int = 0
+    z: float = 0.0
+    autocontinue: bool = True
+
+    @property
+    def is_global(self) -> bool:
+        return self.frame in GLOBAL_FRAMES
+
+    @property
+    def params(self) -> tuple[float, ...]:
+        """param1 … param7 as float, latitude and longitude in degrees for global frames."""
+        return (self.param1, self.param2, self.param3, self.param4, *x_y_as_float(self.frame, self.x, self.y),
+                self.z)
+
+    @property
+    def name(self) -> str:
+        entry = M.enums["MAV_CMD"].get(self.command)
+        return entry.name.removeprefix("MAV_CMD_") if entry else f"command {self.command}"
+
+
+@dataclass(frozen=True)
+class Mission:
+    items: list[MissionItem]
+    home: tuple[float, float, float] | None = None  # latitude, longitude (degrees), altitude AMSL (m)
+    source: str = ""
+    notes: list[str] = field(default_factory=list)  # what reading the file changed or dropped
+
+
+def x_y_as_float(frame: int, x: int, y: int) -> tuple[float, float]:
+    if frame in GLOBAL_FRAMES:
+        return x / 1e7, y / 1e7
+    if frame in LOCAL_FRAMES:
+        return x / 1e4, y / 1e4
+    return float(x), float(y)
+
+
+def x_y_as_int(frame: int, x: float, y: float, where: str) -> tuple[int, int]:
+    """param5/param6 (x/y) as MISSION_ITEM_INT carries them; ValueError (saying `where`) when they cannot."""
+    for name, v in (("param5 (x)", x), ("param6 (y)", y)):
+        if not math.isfinite(v):
+            raise ValueError(f"{where}: {name} is {v}, a number is needed")
+    if frame in GLOBAL_FRAMES:
+        if not -90.0 <= x <= 90.0:
+            raise ValueError(f"{where}: latitude {x} is outside −90 … 90")
+        if not -180.0 <= y <= 180.0:
+            raise ValueError(f"{where}: longitude {y} is outside −180 … 180")
+        return round(x * 1e7), round(y * 1e7)
+    if frame in LOCAL_FRAMES:
+        return round(x * 1e4), round(y * 1e4)
+    for name, v in (("param5 (x)", x), ("param6 (y)", y)):
+        if v != int(v) or abs(v) >= 2**31:
+            raise ValueError(f"{where}: {name} = {v} must be a whole number for frame "
+                             f"{frame_name(frame)} (MISSION_ITEM_INT carries it as an int32)")
+    return int(x), int(y)
+
+
+def frame_name(frame: int) -> str:
+    entry = M.enums["MAV_FRAME"].get(frame)
+    return entry.name.removeprefix("MAV_FRAME_") if entry else str(frame)
+
+
+def _item(where: str, command, frame, params, autocontinue) -> MissionItem:
+    """Validate one item's values (already numbers or NaN) and build it."""
+    if isinstance(command, bool) or not isinstance(command, int) or not 0 <= command <= 65535:
+        raise ValueError(f"{where}: command {command!r} is not a MAV_CMD number (0 … 65535)")
+    if isinstance(frame, bool) or not isinstance(frame, int) or frame not in KNOWN_FRAMES:
+        raise ValueError(f"{where}: frame {frame!r} is not a MAV_FRAME")
+    p = [float(v) for v in params]
+    for i in range(4):
+        if math.isinf(p[i]):
+            raise ValueError(f"{where}: param{i + 1} is {p[i]}")  # NaN is MAVLink's "unset"; infinity is not
+    if frame in GLOBAL_FRAMES or frame in LOCAL_FRAMES:
+        x, y = x_y_as_int(frame, p[4], p[5], where)
+    else:  # no position: unset parameters are zero
+        x, y = x_y_as_int(frame, 0.0 if math.isnan(p[4]) else p[4], 0.0 if math.isnan(p[5]) else p[5], where)
+        if math.isnan(p[6]):
+            p[6] = 0.0
+    if not math.isfinite(p[6]):
+        raise ValueError(f"{where}: param7 (z, altitude) is {p[6]}, a number is needed")
+    return MissionItem(command, frame, p[0], p[1], p[2], p[3], x, y, p[6], bool(autocontinue))
+
+
+# --- .plan (JSON) -------------------------------------------------------------------------------------------
+
+def _number(v, where: str, name: str) -> float:
+    if v is None:
+        return math.nan  # QGroundControl writes NaN as null
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValueError(f"{where}: {name} is {v!r}, not a number")
+    return float(v)
+
+
+def _key(d: dict, key: str, where: str):
+    if key not in d:
+        raise ValueError(f"{where}: missing \"{key}\"")
+    return d[key]
+
+
+def parse_plan(text: str, source: str = "<plan>") -> Mission:
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{source}: not a JSON .plan file: {e.msg} at line {e.lineno}, column {e.colno}") \
+            from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{source}: a .plan file is a JSON object, not {type(doc).__name__}")
+    if doc.get("fileType") != "Plan":
+        raise ValueError(f"{source}: fileType is {doc.get('fileType')!r}, expected \"Plan\"")
+    if doc.get("version") != PLAN_VERSION:
+        raise ValueError(f"{source}: plan version {doc.get('version')!r} is not supported (only {PLAN_VERSION})")
+    mission = _key(doc, "mission", source)
+    if not isinstance(mission, dict):
+        raise ValueError(f"{source}: \"mission\" is not an object")
+    if mission.get("version") != MISSION_VERSION:
+        raise ValueError(f"{source}: mission version {mission.get('version')!r} is not supported "
+                         f"(only {MISSION_VERSION})")
+    raw_items = _key(mission, "items", f"{source}: mission")
+    if not isinstance(raw_items, list):
+        raise ValueError(f"{source}: mission.items is not a list")
+    home = None
+    if mission.get("plannedHomePosition") is not None:
+        h = mission["plannedHomePosition"]
+        where = f"{source}: mission.plannedHomePosition"
+        if not isinstance(h, list) or len(h) != 3:
+            raise ValueError(f"{where} is {h!r}, expected [latitude, longitude, altitude]")
+        lat, lon, alt = (_number(v, where, n) for v, n in zip(h, ("latitude", "longitude", "altitude"), strict=True))
+        x_y_as_int(M.MAV_FRAME_GLOBAL, lat, lon, where)  # range and NaN checks
+        if not math.isfinite(alt):
+            raise ValueError(f"{where}: altitude is {alt}")
+        home = (lat, lon, alt)
+
+    complex_items = [f"item {i + 1} ({it.get('complexItemType', '?')})" for i, it in enumerate(raw_items)
+                     if isinstance(it, dict) and it.get("type") == "ComplexItem"]
+    if complex_items:
+        raise ValueError(f"{source}: unsupported ComplexItem(s): {', '.join(complex_items)} — only SimpleItems "
+                         "can be flown; in QGroundControl, save a copy with the pattern converted to waypoints")
+    items, jump_ids, jumps = [], {}, []
+    for i, it in enumerate(raw_items):
+        where = f"{source}: mission item {i + 1}"
+        if not isinstance(it, dict):
+            raise ValueError(f"{where} is not an object")
+        kind = _key(it, "type", where)
+        if kind != "SimpleItem":
+            raise ValueError(f"{where}: type {kind!r} is not supported (SimpleItem only)")
+        command = _key(it, "command", where)
+        frame = _key(it, "frame", where)
+        params = _key(it, "params", where)
+        if not isinstance(params, list) or len(params) != 7:
+            raise ValueError(f"{where}: params must be a list of 7 numbers, got {params!r}")
+        params = [_number(v, where, f"param{k + 1}") for k, v in enumerate(params)]
+        auto = it.get("autoContinue", True)
+        if not isinstance(auto, bool):
+            raise ValueError(f"{where}: autoContinue is {auto!r}, not true/false")
+        item = _item(where, command, frame, params, auto)
+        if "doJumpId" in it:
+            jump_ids[it["doJumpId"]] = len(items)
+        if command == DO_JUMP:
+            jumps.append((len(items), where))
+        items.append(item)
+    for index, where in jumps:  # param1 names a doJumpId; the vehicle wants the target's seq
+        target = items[index].param1
+        seq = jump_ids.get(int(target)) if math.isfinite(target) and target == int(target) else None
+        if seq is None:
+            raise ValueError(f"{where}: DO_JUMP to doJumpId {target:g}: no item has that doJumpId")
+        items[index] = replace(items[index], param1=float(seq))
+    return Mission(items, home, source)
+
+
+def format_plan(mission: Mission) -> str:
+    def num(v: float):
+        return None if math.isnan(v) else v
+
+    items = []
+    seq_to_id = {i: i + 1 for i in range(len(mission.items))}  # QGroundControl's doJumpId: 1-based
+    for i, it in enumerate(mission.items):
+        params = list(it.params)
+        if it.command == DO_JUMP:
+            params[0] = seq_to_id.get(int(params[0]), params[0])
+        entry = {"type": "SimpleItem", "autoContinue": it.autocontinue, "command": it.command,
+                 "doJumpId": seq_to_id[i], "frame": it.frame, "params": [num(p) for p in params]}
+        items.append(entry)
+    doc = {"fileType": "Plan", "groundStation": "flightstack", "version": PLAN_VERSION,
+           "geoFence": {"circles": [], "polygons": [], "version": 2},
+           "rallyPoints": {"points": [], "version": 2},
+           "mission": {"version": MISSION_VERSION, "firmwareType": M.MAV_AUTOPILOT_PX4,
+                       "vehicleType": M.MAV_TYPE_QUADROTOR, "cruiseSpeed": 15, "hoverSpeed": 5,
+                       "globalPlanAltitudeMode": 1,
+                       "plannedHomePosition": list(mission.home) if mission.home else None,
+                       "items": items}}
+    return json.dumps(doc, indent=4, allow_nan=False) + "\n"
+
+
+# --- QGC WPL 110 / 120 (text) -------------------------------------------------------------------------------
+
+def parse_wpl(text: str, source: str = "<wpl>") -> Mission:
+    lines = text.splitlines()
+    header = lines[0].strip() if lines else ""
+    if header not in ("QGC WPL 110", "QGC WPL 120"):
+        raise ValueError(f"{source}: line 1: header {header[:40]!r} is not \"QGC WPL 110\"")
+    has_home = header == "QGC WPL 110"
+    items, home, expect = [], None, 0
+    for n, line in enumerate(lines[1:], start=2):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        where = f"{source}: line {n}"
+        fields = s.split("\t") if "\t" in s else s.split()
+        fields = [f.strip() for f in fields]
+        if len(fields) != 12:
+            raise ValueError(f"{where}: {len(fields)} fields, expected 12 (seq current frame command p1 p2 p3 p4 "
+                             "x y z autocontinue, tab-separated)")
+        try:
+            seq, current, frame, command, autocontinue = (int(fields[k]) for k in (0, 1, 2, 3, 11))
+        except ValueError:
+            raise ValueError(f"{where}: seq, current, frame, command and autocontinue must be whole numbers: "
+                             f"{s!r}") from None
+        try:
+            params = [float(f) for f in fields[4:11]]
+        except ValueError:
+            raise ValueError(f"{where}: p1 … p4, x, y, z must be numbers: {s!r}") from None
+        if seq != expect:
+            raise ValueError(f"{where}: seq {seq}, expected {expect}")
+        expect += 1
+        if autocontinue not in (0, 1) or current not in (0, 1):
+            raise ValueError(f"{where}: current and autocontinue must be 0 or 1")
+        if has_home and seq == 0:
+            lat, lon, alt = params[4:7]
+            if lat == 0.0 and lon == 0.0:
+                home = None  # a placeholder home (Mission Planner writes one before it knows home)
+            else:
+                x_y_as_int(M.MAV_FRAME_GLOBAL, lat, lon, f"{where} (home)")
+                if not math.isfinite(alt):
+                    raise ValueError(f"{where} (home): altitude is {alt}")
+                home = (lat, lon, alt)
+            continue
+        items.append(_item(where, command, frame, params, autocontinue))
+    notes = []
+    if has_home:
+        notes.append("line 0 (seq 0) is home, not a mission item (as QGroundControl reads WPL 110 for PX4)")
+        for i, it in enumerate(items):  # DO_JUMP targets counted home as seq 0
+            if it.command == DO_JUMP:
+                target = int(it.param1) - 1
+                if not 0 <= target < len(items):
+                    raise ValueError(f"{source}: DO_JUMP (item {i + 1}) to seq {it.param1:g}: no such item "
+                                     "(seq 0 is home)")
+                items[i] = replace(it, param1=float(target))
+    return Mission(items, home, source, notes)
+
+
+def _fmt(v: float) -> str:
+    return "nan" if math.isnan(v) else repr(float(v))
+
+
+def format_wpl(mission: Mission) -> str:
+    """QGC WPL 110 with home on line 0 (zeros when unknown)."""
+    lat, lon, alt = mission.home or (0.0, 0.0, 0.0)
+    out = ["QGC WPL 110", "\t".join(["0", "1", "0", "16", "0", "0", "0", "0", f"{lat:.7f}", f"{lon:.7f}",
+                                     _fmt(alt), "1"])]
+    for i, it in enumerate(mission.items, start=1):
+        p = list(it.params)
+        if it.command == DO_JUMP:
+            p[0] = p[0] + 1
+        xy = [f"{v:.7f}" for v in p[4:6]] if it.is_global else [_fmt(v) for v in p[4:6]]
+        out.append("\t".join([str(i), "0", str(it.frame), str(it.command), *(_fmt(v) for v in p[:4]), *xy,
+                              _fmt(p[6]), str(int(it.autocontinue))]))
+    return "\n".join(out) + "\n"
+
+
+# --- files --------------------------------------------------------------------------------------------------
+
+def parse(text: str, source: str) -> Mission:
+    """A .plan (JSON object) or a WPL file, told apart by content."""
+    if text.lstrip().startswith("QGC WPL"):
+        return parse_wpl(text, source)
+    if text.lstrip().startswith("{") or source.endswith(".plan"):
+        return parse_plan(text, source)
+    first = text.lstrip().splitlines()[0][:40] if text.strip() else ""
+    raise ValueError(f"{source}: line 1: {first!r}: neither a QGroundControl .plan (JSON) nor a "
+                     "\"QGC WPL 110\" waypoint file")
+
+
+def load(path) -> Mission:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a text file ({e.reason} at byte {e.start})") from None
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read: {e.strerror}") from None
+    return parse(text, str(path))
+
+
+def save(path, mission: Mission) -> None:
+    """Write as .plan when the name ends in .plan, else as QGC WPL 110."""
+    path = Path(path)
+    path.write_text(format_plan(mission) if path.suffix == ".plan" else format_wpl(mission), encoding="utf-8")
