@@ -171,6 +171,7 @@ class FlightSettings:
     land_speed_mps: float = 0.7  # MPC_LAND_SPEED
     cruise_speed_mps: float = 5.0  # MPC_XY_CRUISE
     rtl_alt_m: float = 30.0  # RTL_RETURN_ALT
+    rtl_min_dist_m: float = 10.0  # RTL_MIN_DIST: nearer home, no climb first
     disarm_after_land_s: float = 2.0  # COM_DISARM_LAND (< 0: never)
     acceptance_radius_m: float = 2.0  # NAV_ACC_RAD
     altitude_radius_m: float = 0.8  # NAV_MC_ALT_RAD
@@ -298,7 +299,8 @@ class Commander:
             # Aim a little under the ground so the touchdown is firm; the land detector ends it.
             self.reference = Transition.at_speed((x, y, z), (x, y, -0.3), self._t, st.land_speed_mps, yaw)
         elif action == "rtl":
-            top = max(z, st.rtl_alt_m)
+            near = math.hypot(x, y) < st.rtl_min_dist_m
+            top = z if near else max(z, st.rtl_alt_m)
             self.reference = _route([(x, y, z), (x, y, top), (0.0, 0.0, top), (0.0, 0.0, -0.3)], self._t,
                                     [st.climb_speed_mps, st.cruise_speed_mps, st.land_speed_mps], yaw)
 

@@ -564,4 +564,5 @@ class MavlinkFace:
         s, v = self.core.commander.settings, self.params.get
         s.takeoff_alt_m, s.cruise_speed_mps = v("MIS_TAKEOFF_ALT"), v("MPC_XY_CRUISE")
         s.land_speed_mps, s.rtl_alt_m = v("MPC_LAND_SPEED"), v("RTL_RETURN_ALT")
+        s.rtl_min_dist_m = v("RTL_MIN_DIST")
         s.disarm_after_land_s = v("COM_DISARM_LAND")

@@ -139,6 +139,7 @@ def _declare(g: GainSet) -> tuple[ParamDef, ...]:
         _real("MPC_XY_CRUISE", 5.0, 0.5, 20.0, "m/s", "cruise speed between waypoints"),
         _real("MPC_LAND_SPEED", 0.7, 0.2, 3.0, "m/s", "landing descent speed"),
         _real("RTL_RETURN_ALT", 30.0, 2.0, 150.0, "m", "altitude above home for the return"),
+        _real("RTL_MIN_DIST", 10.0, 0.0, 1000.0, "m", "closer to home than this, return at the altitude flown"),
         _real("NAV_ACC_RAD", 2.0, 0.05, 50.0, "m", "waypoint acceptance radius"),
         _real("COM_DL_LOSS_T", 10.0, 1.0, 300.0, "s", "GCS heartbeat loss before the data-link failsafe"),
         _int("NAV_DLL_ACT", 0, 0, 3, "data-link loss action: 0 off, 1 hold, 2 return, 3 land"),

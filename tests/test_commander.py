@@ -107,6 +107,7 @@ def test_take_off_hold_land_and_disarm_by_itself():
 def test_return_to_launch_flies_home_and_lands():
     c = Commander(start_requests=(Arm(), Takeoff(2.0)))
     c.settings.rtl_alt_m = 4.0
+    c.settings.rtl_min_dist_m = 1.0
     c.settings.cruise_speed_mps = 2.0
     v, core = fly(c, 5.0)
     c.handle(SetMode(Mode.POSCTL))
@@ -127,3 +128,13 @@ def test_requests_before_any_state_are_refused_not_lost():
     c.queue(Arm())
     c.update(0.0, (0.0,) * 12)
     assert c.armed
+
+
+def test_return_from_near_home_comes_back_at_the_altitude_flown():
+    c = Commander(start_requests=(Arm(), Takeoff(2.0)))
+    c.settings.rtl_alt_m = 30.0  # PX4's default; within RTL_MIN_DIST (10 m) there is no climb to it
+    v, core = fly(c, 5.0)
+    peak = []
+    assert c.handle(SetMode(Mode.AUTO_RTL)).accepted
+    v, core = fly(c, 10.0, v, core, after=lambda veh, _: peak.append(veh.state[2]))
+    assert max(peak) < 2.2 and c.status.landed
