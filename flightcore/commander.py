@@ -194,6 +194,7 @@ class Commander:
         """A (re)started clock: on the ground, disarmed; the mission is kept and starts from its first item."""
         self.status = Status()
         self.reference = Hover(0.0, 0.0, 0.0)
+        self.home = (0.0, 0.0, 0.0)  # NWU; where the vehicle last armed on the ground (PX4 sets home there)
         self.mission.load(self.mission.items)
         self.conditions = Conditions(has_mission=bool(self.mission.items))
         self.offboard_setpoint = None  # the latest accepted offboard setpoint (flightcore.offboard)
@@ -211,8 +212,12 @@ class Commander:
         """Decide now (between ticks) and fly the result from the next update on."""
         if self._state is None:
             return Decision(self.status, False, "refused: no state estimate yet")
+        was_armed = self.status.armed
         d = decide(self.status, request, self.conditions)
         if d.accepted:
+            if d.status.armed and not was_armed and self.status.landed:
+                s = self._state
+                self.home = (s[0], s[1], max(s[2], 0.0))
             self.status = d.status
             self._act(d.action, request)
         self.on_event(d.reason)
@@ -299,9 +304,10 @@ class Commander:
             # Aim a little under the ground so the touchdown is firm; the land detector ends it.
             self.reference = Transition.at_speed((x, y, z), (x, y, -0.3), self._t, st.land_speed_mps, yaw)
         elif action == "rtl":
-            near = math.hypot(x, y) < st.rtl_min_dist_m
-            top = z if near else max(z, st.rtl_alt_m)
-            self.reference = _route([(x, y, z), (x, y, top), (0.0, 0.0, top), (0.0, 0.0, -0.3)], self._t,
+            hx, hy, hz = self.home
+            near = math.hypot(x - hx, y - hy) < st.rtl_min_dist_m
+            top = z if near else max(z, hz + st.rtl_alt_m)
+            self.reference = _route([(x, y, z), (x, y, top), (hx, hy, top), (hx, hy, hz - 0.3)], self._t,
                                     [st.climb_speed_mps, st.cruise_speed_mps, st.land_speed_mps], yaw)
 
     def _hold_reference(self):

@@ -35,7 +35,7 @@ _SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL |
             | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
             | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
             | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-            | M.MAV_SYS_STATUS_PREARM_CHECK)
+            | M.MAV_SYS_STATUS_GEOFENCE | M.MAV_SYS_STATUS_PREARM_CHECK)
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
@@ -96,6 +96,8 @@ class MavlinkFace:
         self.offboard_rejected = 0
         self._reject_said_us = -10**12
         self._text_id = 0
+        self._home_said = (0.0, 0.0, 0.0)
+        self.on_text = None  # on_text(t_us, text, severity): every STATUSTEXT, also for the telemetry
         self.mission = MissionTransfer(self._check_item, self._commit_mission, self.statustext)
         self._mission_said: tuple | None = None  # the MISSION_CURRENT last sent: a change is sent at once
 
@@ -125,6 +127,9 @@ class MavlinkFace:
         self._watch_offboard(t_us)
         self._watch_geofence()
         self._report_mission()
+        if self.core.commander.home != self._home_said:  # a new home is told at once, as PX4 does
+            self._home_said = self.core.commander.home
+            self.broadcast("HOME_POSITION")
         for name, interval in self.interval_us.items():
             if interval > 0 and t_us >= self._due.get(name, 0):
                 self._due[name] = t_us + interval
@@ -239,6 +244,8 @@ class MavlinkFace:
     def statustext(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
         """A text longer than STATUSTEXT's 50 bytes goes in chunks with one id, as MAVLink 2 defines them
         (QGroundControl and MAVSDK join them again)."""
+        if self.on_text is not None:
+            self.on_text(self._t_us, text, severity)
         data = text.encode()
         chunks = [data[i:i + 50] for i in range(0, len(data), 50)] or [b""]
         if len(chunks) == 1:
@@ -255,6 +262,15 @@ class MavlinkFace:
                 link.send(msg)
 
     # --- telemetry ---------------------------------------------------------------------------------
+
+    def link_status(self) -> dict:
+        """What the zenoh status record says of the battery and the links."""
+        b = self.battery
+        gcs_age = None if self._gcs_seen_us is None else (self._t_us - self._gcs_seen_us) * 1e-6
+        return {"battery": {"percent": b.percent, "voltage": round(b.voltage_v, 3), "remaining": b.remaining},
+                "links": {link.name: {"peer": f"{link.remote[0]}:{link.remote[1]}", "received": link.received,
+                                      "bad_frames": link.bad_frames} for link in self.links},
+                "gcs_heartbeat_age_s": gcs_age, "data_link_lost": self._link_lost}
 
     def build(self, name: str):
         m, t_us = self._m, self._t_us
@@ -273,7 +289,8 @@ class MavlinkFace:
         b = self.battery
         current_ca = min(int(b.current_a * 100), 32767)  # int16 on the wire; a fast test drain exceeds it
         if name == "SYS_STATUS":
-            return mav.sys_status_encode(_SENSORS, _SENSORS, _SENSORS, 0, int(b.voltage_v * 1000), current_ca,
+            health = _SENSORS & ~M.MAV_SYS_STATUS_GEOFENCE if self._fence_breached else _SENSORS
+            return mav.sys_status_encode(_SENSORS, _SENSORS, health, 0, int(b.voltage_v * 1000), current_ca,
                                          b.percent, 0, 0, 0, 0, 0, 0)
         if name == "BATTERY_STATUS":
             cells = [int(b.voltage_v / b.cells * 1000)] * b.cells + [65535] * (10 - b.cells)
@@ -281,10 +298,11 @@ class MavlinkFace:
                                              current_ca, -1, -1, b.percent)
         if name == "SYSTEM_TIME":
             return mav.system_time_encode(int(time.time() * 1e6), boot_ms)
-        if name == "HOME_POSITION":
-            h = self.home
-            return mav.home_position_encode(int(h.lat_deg * 1e7), int(h.lon_deg * 1e7), int(h.alt_m * 1000), 0.0,
-                                            0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us)
+        if name == "HOME_POSITION":  # where it last armed, as PX4 sets it; lat/lon through the local origin
+            x, y, z = self.core.commander.home
+            lat, lon, alt = ned_to_geodetic(self.home, x, -y, -z)
+            return mav.home_position_encode(int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
+                                            x, -y, -z, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us)
         if name == "MISSION_CURRENT":
             ex = self.core.commander.mission
             in_mission = status.mode is Mode.AUTO_MISSION
@@ -518,7 +536,8 @@ class MavlinkFace:
         if m is None:
             return
         hor, ver = self.params.get("GF_MAX_HOR_DIST"), self.params.get("GF_MAX_VER_DIST")
-        outside = (hor > 0 and math.hypot(m[0], m[1]) > hor) or (ver > 0 and m[2] > ver)
+        hx, hy, hz = commander.home
+        outside = (hor > 0 and math.hypot(m[0] - hx, m[1] - hy) > hor) or (ver > 0 and m[2] - hz > ver)
         if not outside:
             self._fence_breached = False
             return

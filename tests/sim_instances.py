@@ -32,18 +32,30 @@ def free_instance() -> int:
         except BlockingIOError:
             f.close()
             continue
-        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", sim_port(inst)))
-        except OSError:
+        if not _ports_free(inst):
             f.close()
             continue
-        finally:
-            s.close()
         _held[inst] = f
         return inst
     raise RuntimeError(f"no free simulator instance in {INSTANCES}")
+
+
+def _ports_free(inst: int) -> bool:
+    """The simulator's TCP port and the vehicle's UDP ports (its links and the API client's port): instance
+    I's API link port 14580 + I is instance I + 40's client port, so both kinds are checked."""
+    wanted = [(socket.SOCK_STREAM, sim_port(inst))] + [(socket.SOCK_DGRAM, base + inst)
+                                                       for base in (14540, 14580, 18570, 14280, 14030)]
+    for kind, port in wanted:
+        s = socket.socket(socket.AF_INET, kind)
+        if kind == socket.SOCK_STREAM:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        finally:
+            s.close()
+    return True
 
 
 def release_instances() -> None:

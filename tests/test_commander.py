@@ -1,5 +1,7 @@
 """The commander (flightcore/commander.py): its rule table, and the events of a real flight through it."""
 
+import math
+
 import pytest
 
 from flightcore.commander import (
@@ -138,3 +140,24 @@ def test_return_from_near_home_comes_back_at_the_altitude_flown():
     assert c.handle(SetMode(Mode.AUTO_RTL)).accepted
     v, core = fly(c, 10.0, v, core, after=lambda veh, _: peak.append(veh.state[2]))
     assert max(peak) < 2.2 and c.status.landed
+
+
+def test_home_is_where_it_last_armed_and_the_return_goes_there():
+    c = Commander(start_requests=(Arm(), Takeoff(2.0)))
+    c.settings.cruise_speed_mps = 2.0
+    v, core = fly(c, 4.0)
+    assert c.home == (pytest.approx(0.0, abs=0.02), pytest.approx(0.0, abs=0.02), pytest.approx(0.0, abs=0.05))
+    c.handle(Reposition((3.0, 1.0, 2.0)))
+    v, core = fly(c, 6.0, v, core)
+    c.handle(SetMode(Mode.AUTO_LAND))
+    v, core = fly(c, 8.0, v, core)
+    assert c.status.landed and not c.armed
+    c.handle(Arm())  # armed again on the ground here: this is home now
+    assert c.home[:2] == (pytest.approx(3.0, abs=0.1), pytest.approx(1.0, abs=0.1))
+    c.handle(Takeoff(2.0))
+    v, core = fly(c, 4.0, v, core)
+    c.handle(Reposition((0.0, 0.0, 2.0)))
+    v, core = fly(c, 6.0, v, core)
+    c.handle(SetMode(Mode.AUTO_RTL))
+    v, core = fly(c, 12.0, v, core)
+    assert c.status.landed and math.hypot(v.state[0] - 3.0, v.state[1] - 1.0) < 0.15
