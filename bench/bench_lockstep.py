@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 
 
-def fly(speed: float, seconds: float, placement: str, workdir: Path) -> tuple[dict, np.ndarray, float]:
+def fly(speed: float, seconds: float, placement: str, workdir: Path, extra=()) -> tuple[dict, np.ndarray, float]:
     stats = workdir / f"stats-{placement}-{speed:g}.json"
-    argv = [sys.executable, "-m", "flightstack.cli", "up", "--speed", str(speed), "--hover", "2", "--duration",
-            str(seconds), "--placement", placement, "--instance", "90", "--stats", str(stats)]
+    argv = [sys.executable, "-m", "flightstack.cli", "up", "--no-gcs", "--speed", str(speed), "--hover", "2",
+            "--duration", str(seconds), "--placement", placement, "--instance", "90", "--stats", str(stats), *extra]
     t0 = time.perf_counter()
     subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=seconds * 3 + 120)
     wall = time.perf_counter() - t0
@@ -62,9 +62,14 @@ def main() -> None:
     ap.add_argument("--rtf-seconds", type=float, default=20.0)
     ap.add_argument("--jitter-seconds", type=float, default=60.0)
     ap.add_argument("--skip-jitter", action="store_true")
+    ap.add_argument("--telemetry-only", action="store_true",
+                    help="only compare the tick with and without zenoh telemetry")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
+        telemetry_cost(work, args.rtf_seconds)
+        if args.telemetry_only:
+            return
         print(f"lockstep at --speed 0, {args.rtf_seconds:g} s simulated (target ≥ 12× real time):")
         for placement in ("same", "split", "split-spin", "none"):
             s, periods, wall = fly(0.0, args.rtf_seconds, placement, work)
@@ -80,6 +85,24 @@ def main() -> None:
         for placement in ("split", "same"):
             s, periods, _ = fly(1.0, args.jitter_seconds, placement, work)
             print(f"  placement {placement:5s}: {jitter_line(periods)}; compute overruns (> 1 ms): {s['overruns']}")
+
+
+def telemetry_cost(work: Path, seconds: float, repeats: int = 3) -> None:
+    """The core's compute per tick and the real-time factor with the zenoh publisher on and off, runs
+    interleaved so that the host's drift hits both alike (issue: the tick's cost stays the same)."""
+    print(f"zenoh telemetry's cost on the tick, placement split, --speed 0, {seconds:g} s × {repeats} each:")
+    runs: dict[str, list] = {"on": [], "off": []}
+    for _ in range(repeats):
+        for key, extra in (("on", ()), ("off", ("--no-telemetry",))):
+            s, periods, _ = fly(0.0, seconds, "split", work, extra)
+            runs[key].append((s["compute_us"]["p50"], s["compute_us"]["p99"], 1000.0 / float(np.mean(periods))))
+    for key in ("on", "off"):
+        a = np.array(runs[key])
+        print(f"  telemetry {key:3s}: core compute p50 {a[:, 0].mean():5.1f} µs (runs {', '.join(f'{v:.1f}' for v in a[:, 0])}),"
+              f" p99 {a[:, 1].mean():5.0f} µs; real-time factor {a[:, 2].mean():4.1f}×")
+    on, off = np.array(runs["on"]), np.array(runs["off"])
+    print(f"  ratio on/off: compute p50 {on[:, 0].mean() / off[:, 0].mean():.3f}, real-time factor "
+          f"{on[:, 2].mean() / off[:, 2].mean():.3f}")
 
 
 if __name__ == "__main__":

@@ -84,7 +84,7 @@ def main() -> None:
     ap.add_argument("--commands", type=int, default=300)
     ap.add_argument("--uploads", type=int, default=3)
     args = ap.parse_args()
-    proc = subprocess.Popen([sys.executable, "-m", "flightstack.cli", "up", "--speed", "1", "--instance",
+    proc = subprocess.Popen([sys.executable, "-m", "flightstack.cli", "up", "--no-gcs", "--speed", "1", "--instance",
                              str(args.instance)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + args.instance}", source_system=250)

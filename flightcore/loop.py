@@ -22,12 +22,13 @@ STATUS_PERIOD_S = 5.0  # wall-clock seconds between status lines (printed betwee
 class CoreLoop:
     def __init__(self, core: FlightCore, link: SimLink, exit_on_sim_loss: bool = False, out=None,
                  busy_poll: bool = False, status_period_s: float | None = STATUS_PERIOD_S, face=None,
-                 flog=None):
+                 telemetry=None, flog=None):
         self.core, self.link = core, link
         self.flog = flog  # flightcore.flightlog.FlightLog: a record after every tick, or None
         self.exit_on_sim_loss = exit_on_sim_loss
         self.busy_poll = busy_poll
         self.face = face
+        self.telemetry = telemetry
         self.status_period_s = status_period_s
         self._next_status = time.perf_counter() + (status_period_s or 0.0)
         self._measured: tuple | None = None
@@ -99,12 +100,16 @@ class CoreLoop:
                 stats.record(start, perf())
                 if flog is not None:  # after the answer is out and the tick timed: ≈ 1.5 µs
                     flog.record(t_us, measured, commands)
+                if self.telemetry is not None:  # references handed to a queue; its thread does the rest
+                    self.telemetry.tick(t_us, measured, core)
                 self._measured = measured
                 while core.events:  # reported here, between ticks: the tick itself never prints
                     event = core.events.popleft()
                     self.say(event)
                     if self.face is not None:
-                        self.face.statustext(event)
+                        self.face.statustext(event)  # the face tells the telemetry too
+                    elif self.telemetry is not None:
+                        self.telemetry.event(t_us, event)
                 if self.face is not None and (core.ticks % FACE_DIVISOR == 0 or self.face.busy):
                     self.face.service(t_us, measured)
             now = time.perf_counter()

@@ -1,8 +1,10 @@
 """The vehicle's MAVLink face, as PX4 shows it: identity, telemetry, commands, parameters, missions, offboard,
 failsafes.
 
-Two UDP links as PX4 has them: the GCS link from local 18570 + I to 127.0.0.1:14550 and the API link from
-local 14580 + I to 127.0.0.1:14540 + I, each answering whoever speaks to it; sysid 1 + I, compid 1. The core
+Three UDP links as PX4 has them: the GCS link from local 18570 + I to 127.0.0.1:14550, the API link from
+local 14580 + I to 127.0.0.1:14540 + I and the onboard link from local 14280 + I to 127.0.0.1:14030 + I (no
+telemetry streams: the web ground station commands the vehicle there), each answering whoever speaks to
+it; sysid 1 + I, compid 1. The core
 loop calls `service` between ticks (never inside one); every period and timestamp is on the simulator's
 clock, except the mission protocol's timeouts (flightcore.mission_transfer says why).
 """
@@ -78,8 +80,12 @@ class MavlinkFace:
         self.sysid = 1 + instance
         self.core, self.params, self.home = core, params, home
         tlog = Tlog(tlog_path) if tlog_path is not None else None
+        # The third link is PX4's onboard one; the web ground station commands the vehicle there, leaving the
+        # GCS and API links (and their peers) to QGroundControl and MAVSDK. Its telemetry comes over zenoh.
         self.links = [UdpLink("gcs", 18570 + instance, ("127.0.0.1", 14550), self.sysid, host, tlog),
-                      UdpLink("api", 14580 + instance, ("127.0.0.1", 14540 + instance), self.sysid, host)]
+                      UdpLink("api", 14580 + instance, ("127.0.0.1", 14540 + instance), self.sysid, host),
+                      UdpLink("onboard", 14280 + instance, ("127.0.0.1", 14030 + instance), self.sysid, host,
+                              streams=False)]
         self.interval_us = {name: int(1e6 / hz) for name, hz in DEFAULT_RATES_HZ.items()}
         self._due: dict[str, int] = {}
         self.apply_settings()
@@ -148,7 +154,8 @@ class MavlinkFace:
             if built is None:
                 return False
             for link in self.links:
-                link.send(built)
+                if link.streams or name == "HEARTBEAT":
+                    link.send(built)
             return True
         except (struct.error, ValueError, OverflowError):
             self.telemetry_errors += 1
@@ -267,7 +274,10 @@ class MavlinkFace:
         """What the zenoh status record says of the battery and the links."""
         b = self.battery
         gcs_age = None if self._gcs_seen_us is None else (self._t_us - self._gcs_seen_us) * 1e-6
+        x, y, z = self.core.commander.home
+        home = ned_to_geodetic(self.home, x, -y, -z)
         return {"battery": {"percent": b.percent, "voltage": round(b.voltage_v, 3), "remaining": b.remaining},
+                "home": list(home),
                 "links": {link.name: {"peer": f"{link.remote[0]}:{link.remote[1]}", "received": link.received,
                                       "bad_frames": link.bad_frames} for link in self.links},
                 "gcs_heartbeat_age_s": gcs_age, "data_link_lost": self._link_lost}

@@ -36,8 +36,10 @@ MAX_DATAGRAMS = 32  # per link and call
 
 class UdpLink:
     def __init__(self, name: str, local_port: int, remote: tuple[str, int], system_id: int, host: str = "127.0.0.1",
-                 tlog: Tlog | None = None):
+                 tlog: Tlog | None = None, streams: bool = True):
+        """`streams`: whether periodic telemetry goes out on this link (else only heartbeats and answers)."""
         self.name = name
+        self.streams = streams
         self.tlog = tlog
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:

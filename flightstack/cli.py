@@ -20,6 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     __import__("flightstack.logview").logview.add_parser(sub)  # `flightstack log`
     experiment_command.add_parsers(sub)
     __import__("flightstack.fly").fly.add_parser(sub)  # `flightstack fly FILE`
+    __import__("flightstack.ground").ground.add_parser(sub)  # `flightstack gcs`
     return parser
 
 

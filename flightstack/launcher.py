@@ -1,7 +1,7 @@
-"""`flightstack up`: the simulator and the flight core as child processes, stopped together.
+"""`flightstack up`: the simulator, the flight core and the ground station as child processes, stopped together.
 
 Children run in their own session, so a Ctrl-C reaches only the launcher, which then stops them in
-order (core, then simulator). Each child also asks the kernel for SIGTERM when its parent dies
+order (ground station, core, then simulator). Each child also asks the kernel for SIGTERM when its parent dies
 (PR_SET_PDEATHSIG), so even a launcher killed with SIGKILL leaves no orphan behind. When one child exits
 on its own, the launcher reports it and stops the other.
 """
@@ -53,6 +53,13 @@ def add_parser(sub) -> None:
     p.add_argument("--stats", default=None, help="the core's tick-timing statistics (JSON), written at exit")
     p.add_argument("--params", default=None, help="the core's parameter file (default: one per instance)")
     p.add_argument("--log-dir", default=None, help="where the core writes each run's GCS-link .tlog")
+    p.add_argument("--gcs-host", default="127.0.0.1", help="address the ground station's page binds to")
+    p.add_argument("--gcs-port", type=int, default=8080, help="the ground station's TCP port")
+    p.add_argument("--no-gcs", action="store_true", help="start no ground station (the vehicle still publishes)")
+    p.add_argument("--no-telemetry", action="store_true", help="the core publishes no zenoh telemetry")
+    from flightstack.processes import add_zenoh_options
+
+    add_zenoh_options(p)
     p.set_defaults(handler=run_up)
 
 
@@ -90,13 +97,25 @@ def build_children(args) -> list[Child]:
         core += ["--params", str(args.params)]
     if args.log_dir:
         core += ["--log-dir", str(args.log_dir)]
+    if args.no_telemetry:
+        core.append("--no-telemetry")
     if sim_cpu is not None:
         sitl += ["--cpu", str(sim_cpu)]
         core += ["--cpu", str(core_cpu)]
     if placement == "split-spin":
         sitl.append("--busy-poll")
         core.append("--busy-poll")
-    return [Child("sitl", sitl), Child("core", core)]
+    zenoh = zenoh_args(args)
+    children = [Child("sitl", sitl), Child("core", core + zenoh)]
+    if not args.no_gcs:
+        children.append(Child("gcs", py + ["gcs", "--host", args.gcs_host, "--port", str(args.gcs_port),
+                                           "--select", str(1 + args.instance)] + zenoh))
+    return children
+
+
+def zenoh_args(args) -> list[str]:
+    out = [f"--zenoh-connect={e}" for e in args.zenoh_connect] + [f"--zenoh-listen={e}" for e in args.zenoh_listen]
+    return out + ["--zenoh-mode", args.zenoh_mode]
 
 
 class Launcher:
@@ -165,7 +184,29 @@ def check_up_args(args) -> str | None:
         return f"--hover altitude must be in (0, 500] m, got {args.hover}"
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         return f"--duration must be > 0 s, got {args.duration}"
+    from flightstack.processes import check_zenoh
+
+    err = check_zenoh(args)
+    if err:
+        return err
+    if not args.no_gcs and not tcp_port_free(args.gcs_host, args.gcs_port):
+        return (f"the ground station's port {args.gcs_host}:{args.gcs_port} is taken (another ground station?); "
+                f"choose --gcs-port or --no-gcs")
     return None
+
+
+def tcp_port_free(host: str, port: int) -> bool:
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        s.bind((host, port))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
 
 
 def run_up(args) -> int:
@@ -190,5 +231,7 @@ def run_up(args) -> int:
     launcher.say(f"core  pid {children[1].proc.pid}: flight core, controller {args.controller}"
                  + (f", hover at {args.hover:g} m" if args.hover is not None else ", disarmed")
                  + (f", cpu {core_cpu}" if core_cpu is not None else ""))
-    launcher.say(f"placement {placement}; Ctrl-C stops both")
+    if not args.no_gcs:
+        launcher.say(f"gcs   pid {children[2].proc.pid}: ground station on http://{args.gcs_host}:{args.gcs_port}")
+    launcher.say(f"placement {placement}; Ctrl-C stops {'all three' if not args.no_gcs else 'both'}")
     return launcher.watch()

@@ -69,7 +69,28 @@ def add_parsers(sub) -> None:
                         "(default: $XDG_DATA_HOME/flightstack/instance-I/logs)")
     c.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
     c.add_argument("--busy-poll", action="store_true", help="spin on the socket instead of sleeping (a CPU each)")
+    add_zenoh_options(c)
+    c.add_argument("--no-telemetry", action="store_true", help="publish no zenoh telemetry")
     c.set_defaults(handler=run_core)
+
+
+def add_zenoh_options(p) -> None:
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                   help="also connect to this zenoh endpoint, e.g. a router: tcp/HOST:7447 (repeatable)")
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="also listen on this zenoh endpoint (repeatable)")
+    p.add_argument("--zenoh-mode", default="peer", choices=("peer", "client"),
+                   help="peer (default: meshes on loopback, no router needed) or client of --zenoh-connect")
+
+
+def check_zenoh(args) -> str | None:
+    for e in (*args.zenoh_connect, *args.zenoh_listen):
+        proto, _, rest = e.partition("/")
+        if proto not in ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream") or not rest:
+            return f"zenoh endpoint {e!r} is not of the form tcp/HOST:PORT"
+    if args.zenoh_mode == "client" and not args.zenoh_connect:
+        return "--zenoh-mode client needs --zenoh-connect ENDPOINT"
+    return None
 
 
 def instance_dir(instance: int) -> Path:
@@ -162,12 +183,22 @@ def run_core(args) -> int:
         err = f"unknown controller {args.controller!r}; choose one of {', '.join(CONTROLLER_NAMES)}"
     if err is None and args.hover is not None and not (math.isfinite(args.hover) and 0 < args.hover <= 500):
         err = f"--hover altitude must be in (0, 500] m, got {args.hover}"
+    if err is None:
+        err = check_zenoh(args)
     if err:
         return _fail("core", err)
     from flightcore.mavlink_face import MavlinkFace
     from flightcore.params import ParamStore
     from flightmath.geo import DEFAULT_HOME
 
+    session = None
+    if not args.no_telemetry:  # opened before pinning: zenoh's own threads keep every CPU
+        from flightmath import telemetry as schema
+
+        try:
+            session = schema.open_session(args.zenoh_connect, args.zenoh_listen, args.zenoh_mode)
+        except Exception as e:  # zenoh raises its own ZError
+            return _fail("core", f"cannot open the zenoh session ({e})")
     pin_cpu(args.cpu)
     params = ParamStore(args.params or default_params_path(args.instance), args.config)
     for warning in params.load_warnings:
@@ -187,7 +218,7 @@ def run_core(args) -> int:
             print(f"core: MAVLink on udp {18570 + args.instance} → 14550 (GCS) and {14580 + args.instance} → "
                   f"{14540 + args.instance} (API); GCS traffic logged to {tlog}", file=sys.stderr)
         except OSError as e:
-            return _fail("core", str(e))
+            return _leave(session, _fail("core", str(e)))
     try:  # the core's own 1 kHz log, every run, next to the .tlog and named as it is
         meta = {"instance": args.instance, "controller": args.controller, "config": args.config,
                 "hover_m": args.hover, "tick_us": 1000, "tlog": tlog.name if tlog else None}
@@ -195,13 +226,17 @@ def run_core(args) -> int:
     except OSError as e:
         if face is not None:
             face.close()
-        return _fail("core", f"cannot write the tick log: {e}")
+        return _leave(session, _fail("core", f"cannot write the tick log: {e}"))
     print(f"core: each tick logged to {flog.path}", file=sys.stderr)
     loop = CoreLoop(core, SimLink(args.instance), args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face,
                     flog=flog)
+    telemetry = None
+    if session is not None:
+        telemetry = loop.telemetry = start_telemetry(args, session, loop, face)
     install_stop_handlers()
     gc.freeze()
     code = 0
+    session_closed = True
     try:
         code = loop.run()
     except Stop:
@@ -211,9 +246,58 @@ def run_core(args) -> int:
         flog.close()  # pending records and the END record: a log of a clean stop is whole
         if face is not None:
             face.close()
+        if telemetry is not None:
+            session_closed = telemetry.close()
         loop.say(f"stopped; {loop.stats.text()}; non-finite outputs {core.nonfinite}")
         if args.stats:
             summary = {**loop.stats.summary(), "nonfinite_outputs": core.nonfinite}
             args.stats.write_text(json.dumps(summary, indent=2) + "\n")
             np.save(args.stats.with_suffix(".periods.npy"), loop.stats.periods_us())
+    if not session_closed:  # every file is closed: leave without waiting for zenoh's 10 s close
+        _leave(None, code, now=True)
     return code
+
+
+def _leave(session, code: int, now: bool = False) -> int:
+    """Close a zenoh session on the way out; one that will not close (see flightmath.telemetry) makes the
+    process exit at once with `code`, its output flushed."""
+    if session is not None and not now:
+        from flightmath.telemetry import close_session
+
+        now = not close_session(session)
+    if now:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def start_telemetry(args, session, loop, face):
+    """The zenoh publisher of this vehicle."""
+    import time
+
+    from flightcore.telemetry import TelemetryPublisher
+    from flightmath import telemetry as schema
+
+    last = {"wall": time.perf_counter(), "ticks": 0, "t_us": 0}
+
+    def describe() -> dict:
+        now, ticks, t_us = time.perf_counter(), loop.stats.count, loop.core.last_t_us or 0
+        dt = now - last["wall"]
+        rate = (ticks - last["ticks"]) / dt if dt > 0 else 0.0
+        rtf = (t_us - last["t_us"]) * 1e-6 / dt if dt > 0 and t_us >= last["t_us"] else 0.0
+        last.update(wall=now, ticks=ticks, t_us=t_us)
+        out = {"tick_rate_hz": round(rate, 1), "rtf": round(rtf, 3), "ticks": ticks,
+               "overruns": loop.stats.overruns, "instance": args.instance, "config": args.config,
+               "controllers": list(CONTROLLER_NAMES)}
+        if face is not None:
+            out.update(face.link_status())
+        return out
+
+    sysid = 1 + args.instance
+    publisher = TelemetryPublisher(session, sysid, describe)
+    if face is not None:
+        face.on_text = publisher.event
+    ends = ", ".join([schema.DEFAULT_ENDPOINT, *args.zenoh_connect, *args.zenoh_listen])
+    print(f"core: telemetry on zenoh as {schema.key(sysid, '…')} ({args.zenoh_mode}; {ends})", file=sys.stderr)
+    return publisher

@@ -47,10 +47,13 @@ class Proc:
             t.start()
 
     def _read(self, stream, lines: list[str]) -> None:
-        for line in stream:
-            with self._cond:
-                lines.append(line.rstrip("\n"))
-                self._cond.notify_all()
+        try:
+            for line in stream:
+                with self._cond:
+                    lines.append(line.rstrip("\n"))
+                    self._cond.notify_all()
+        except ValueError:  # kill() closed the pipe under us: the process is gone, nothing more to read
+            pass
 
     def text(self) -> str:
         with self._cond:

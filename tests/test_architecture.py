@@ -3,7 +3,9 @@
 - `sitl` (the world) and `flightcore` (the vehicle) never import each other: they meet only over MAVLink,
   and only the composing package (`flightstack`) imports both — so neither imports `flightstack` either.
 - `flightmath` is the shared leaf: it imports nothing else of the project.
-- viser is the ground station's business: nothing but a `gcs` package imports it.
+- viser is the ground station's business: nothing but the `gcs` package imports it.
+- `gcs` imports neither the world nor the vehicle: of the project only the shared leaf (`flightmath`: the
+  telemetry schema, geodesy) and the user-side mission tools (`flightstack.planfile`, `.missionclient`).
 - matplotlib is for experiment figures at the edge, never in the world, the vehicle or the maths.
 Every kind of import counts: `import a.b`, `from a import b`, relative imports, imports inside functions
 or `try` blocks, and `importlib.import_module("a")` / `__import__("a")` with a literal name.
@@ -17,14 +19,16 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("sitl", "flightcore", "flightmath")
-SKIP_DIRS = {".venv", "venv", ".git", "__pycache__", "build", "dist", "gcs", "tests", "node_modules"}
+PACKAGES = ("sitl", "flightcore", "flightmath", "gcs")
+SKIP_DIRS = {".venv", "venv", ".git", "__pycache__", "build", "dist", "tests", "node_modules"}
 
 FORBIDDEN = {
     "sitl": {"flightcore", "flightstack", "matplotlib"},
     "flightcore": {"sitl", "flightstack", "matplotlib"},
-    "flightmath": {"sitl", "flightcore", "flightstack", "matplotlib"},
+    "flightmath": {"sitl", "flightcore", "flightstack", "gcs", "matplotlib", "viser"},
+    "gcs": {"sitl", "flightcore", "matplotlib"},
 }
+GCS_MAY_USE = {"flightstack", "flightstack.planfile", "flightstack.missionclient"}
 
 
 def module_name(path: Path) -> str:
@@ -89,8 +93,16 @@ def test_package_imports_respect_the_layering(package):
 def test_only_gcs_imports_viser():
     files = every_project_source()
     assert any(f.parts[-2] == "flightstack" for f in files) and len(files) > 20
-    offenders = sorted(str(f.relative_to(ROOT)) for f in files if "viser" in imports_of(f))
+    assert any(f.parts[-2] == "gcs" for f in files)
+    offenders = sorted(str(f.relative_to(ROOT)) for f in files if "viser" in imports_of(f) and f.parts[-2] != "gcs")
     assert not offenders, f"viser imported outside gcs/: {offenders}"
+
+
+def test_gcs_uses_of_flightstack_only_the_mission_tools():
+    for f in sources("gcs"):
+        names = imported_modules(f.read_text(encoding="utf-8"), module_name(f), f.name == "__init__.py")
+        used = {".".join(n.split(".")[:2]) for n in names if n.split(".")[0] == "flightstack"}
+        assert used <= GCS_MAY_USE, (str(f.relative_to(ROOT)), sorted(used - GCS_MAY_USE))
 
 
 # The checker itself: each way of importing is seen, so the tests above can fail.

@@ -136,7 +136,7 @@ class Observer:
 
 def start(spawn, tmp_path):
     inst = compat_instance()
-    vehicle = spawn(["up", "--speed", "1", "--instance", inst, "--params", tmp_path / "params.json",
+    vehicle = spawn(["up", "--no-gcs", "--speed", "1", "--instance", inst, "--params", tmp_path / "params.json",
                      "--log-dir", tmp_path / "logs"])
     vehicle.wait_line("core: connected to the simulator")
     proxy = MavProxy(inst, tmp_path)

@@ -229,7 +229,7 @@ def compat_instance() -> int:
 
 def start_vehicle(spawn, tmp_path):
     inst = compat_instance()
-    proc = spawn(["up", "--speed", "1", "--instance", inst, "--params", tmp_path / "params.json",
+    proc = spawn(["up", "--no-gcs", "--speed", "1", "--instance", inst, "--params", tmp_path / "params.json",
                   "--log-dir", tmp_path / "logs"])
     proc.wait_line("core: connected to the simulator")
     return inst, proc

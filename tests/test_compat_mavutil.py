@@ -69,7 +69,7 @@ def heartbeat_mode(mav, mode: str, timeout: float = 10.0):
 
 def test_mavutil_helpers_fly_a_px4(spawn, tmp_path):
     inst = compat_instance()
-    vehicle = spawn(["up", "--speed", "1", "--instance", inst, "--params", tmp_path / "params.json",
+    vehicle = spawn(["up", "--no-gcs", "--speed", "1", "--instance", inst, "--params", tmp_path / "params.json",
                      "--log-dir", tmp_path / "logs"])
     mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + inst}", source_system=250)
     try:

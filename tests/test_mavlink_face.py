@@ -20,7 +20,7 @@ class Vehicle:
         self.instance = free_instance() if instance is None else instance
         self.params = params or tmp_path / "params.json"
         self.log_dir = tmp_path / "logs"
-        self.proc = spawn(["up", "--speed", speed, "--instance", self.instance, "--params", self.params,
+        self.proc = spawn(["up", "--no-gcs", "--speed", speed, "--instance", self.instance, "--params", self.params,
                            "--log-dir", self.log_dir])
         self.mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + self.instance}", source_system=250)
         hb = self.mav.wait_heartbeat(timeout=TIMEOUT_S)

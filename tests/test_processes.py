@@ -64,7 +64,7 @@ def wait_linked(sitl: Proc, core: Proc | None = None, count: int = 1) -> None:
 
 def run_up(tmp_path: Path, args: list[str]) -> tuple[int, str]:
     """`flightstack up ARGS` to its end → (exit code, its output)."""
-    p = Proc(["up", *[str(a) for a in args]], tmp_path)
+    p = Proc(["up", "--no-gcs", *[str(a) for a in args]], tmp_path)
     try:
         code = p.wait(RUN_S)
     finally:
@@ -122,7 +122,7 @@ def test_same_seed_gives_bit_identical_trajectories(tmp_path, hover_run):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_up_stops_both_children_on_a_signal(spawn, sig):
-    up = spawn(["up", "--speed", "1", "--hover", "1", "--instance", free_instance()])
+    up = spawn(["up", "--no-gcs", "--speed", "1", "--hover", "1", "--instance", free_instance()])
     sitl_pid, core_pid = up_pids(up)
     wait_linked(up)
     assert not pid_gone(sitl_pid) and not pid_gone(core_pid)
@@ -142,7 +142,7 @@ def test_up_stops_both_children_on_a_signal(spawn, sig):
 
 
 def test_up_killed_with_sigkill_leaves_no_orphan(spawn):
-    up = spawn(["up", "--speed", "1", "--hover", "1", "--instance", free_instance()])
+    up = spawn(["up", "--no-gcs", "--speed", "1", "--hover", "1", "--instance", free_instance()])
     sitl_pid, core_pid = up_pids(up)
     wait_linked(up)
     up.signal(signal.SIGKILL)
@@ -152,7 +152,7 @@ def test_up_killed_with_sigkill_leaves_no_orphan(spawn):
 
 
 def test_up_stops_the_simulator_when_the_core_dies(spawn):
-    up = spawn(["up", "--speed", "1", "--hover", "1", "--instance", free_instance()])
+    up = spawn(["up", "--no-gcs", "--speed", "1", "--hover", "1", "--instance", free_instance()])
     sitl_pid, core_pid = up_pids(up)
     wait_linked(up)
     os.kill(core_pid, signal.SIGKILL)
@@ -260,7 +260,7 @@ def test_core_exits_3_on_sim_loss_when_asked(spawn):
     (["--disturbance", "storm"], "choose one of none"),
 ])
 def test_up_refuses_bad_arguments_before_starting_anything(argv, words):
-    proc = subprocess.run([sys.executable, "-m", "flightstack.cli", "up", *argv, "--instance", "249"],
+    proc = subprocess.run([sys.executable, "-m", "flightstack.cli", "up", "--no-gcs", *argv, "--instance", "249"],
                           capture_output=True, text=True, timeout=START_S)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert words in proc.stderr

@@ -1,0 +1,61 @@
+"""`flightstack gcs`: the viser ground station as a process of its own (gcs.app does the work)."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from flightstack.processes import Stop, add_zenoh_options, check_zenoh, install_stop_handlers
+
+
+def add_parser(sub) -> None:
+    g = sub.add_parser("gcs", help="the ground station: a web page of every vehicle on zenoh, commanding over MAVLink",
+                       description="Serve the ground station's page; it shows every vehicle whose telemetry it "
+                                   "receives over zenoh and commands the selected one over MAVLink (its onboard "
+                                   "link, UDP 14280 + I, leaving 14550 and 14540 to QGroundControl and MAVSDK).")
+    g.add_argument("--host", default="127.0.0.1", help="address the page binds to (default loopback only)")
+    g.add_argument("--port", type=int, default=8080, help="the page's TCP port")
+    g.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    g.add_argument("--select", type=int, default=None, metavar="SYSID",
+                   help="show this vehicle first (default: the first one seen)")
+    add_zenoh_options(g)
+    g.set_defaults(handler=run_gcs)
+
+
+def run_gcs(args) -> int:
+    err = check_zenoh(args)
+    if err is None and not 1 <= args.port <= 65535:
+        err = f"--port must be in 1 … 65535, got {args.port}"
+    if err:
+        print(f"flightstack gcs: error: {err}", file=sys.stderr)
+        return 2
+    from gcs.app import GroundStation, PortTaken
+
+    try:
+        station = GroundStation(args.host, args.port, args.zenoh_connect, args.zenoh_listen, args.zenoh_mode,
+                                select=args.select)
+    except PortTaken as e:
+        print(f"flightstack gcs: error: {e}", file=sys.stderr)
+        return 2
+    except Exception as e:  # zenoh's ZError when a session cannot open
+        print(f"flightstack gcs: error: cannot start the ground station ({e})", file=sys.stderr)
+        return 2
+    print(f"gcs: ground station on {station.url} (zenoh {args.zenoh_mode}; telemetry from every vehicle seen)",
+          file=sys.stderr, flush=True)
+    install_stop_handlers()
+    try:
+        station.run(args.duration)
+    except Stop:
+        pass
+    closed = station.close()
+    print(f"gcs: stopped; {station.feed.received} records received, {station.feed.malformed} malformed and "
+          f"{station.feed.unknown_version} of an unknown version dropped", file=sys.stderr, flush=True)
+    return 0 if closed else _leave(0)
+
+
+def _leave(code: int) -> int:
+    """A zenoh peer still trying to take over the default endpoint cannot close quickly (see
+    flightmath.telemetry.close_session): leave at once, output flushed."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

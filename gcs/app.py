@@ -1,0 +1,330 @@
+"""`flightstack gcs`: the ground station, a viser web page fed by zenoh telemetry that commands the vehicles
+over MAVLink.
+
+Every vehicle seen on zenoh is drawn in the 3D scene and listed; the selected one has the HUD, the live
+plots (tracking error per axis, thrust and torques at the full 1 kHz rate so that chattering shows, σ per
+channel) and the controls. The page binds to loopback unless told otherwise; it stays up across vehicle
+restarts and picks a vehicle up again when its telemetry returns.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+import numpy as np
+import viser
+import viser.uplot as uplot
+
+from flightmath import telemetry as schema
+from flightmath.geo import Home, ned_to_geodetic
+from flightstack import planfile
+from gcs.commands import VehicleLink
+from gcs.feed import STALE_S, Feed
+from gcs.scene import VehicleModel, add_ground
+
+FRAME_S = 0.05  # scene at 20 Hz
+PANEL_S = 0.2  # HUD and plots at 5 Hz
+FAST_PLOT_S = 2.0  # the full-rate plots show the last 2 s
+RGB = ["#e6503c", "#3c78e6", "#28aa5a", "#c8961e"]
+
+
+class PortTaken(OSError):
+    pass
+
+
+class GroundStation:
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080, connect=(), listen=(), mode: str = "peer",
+                 out=None, select: int | None = None):
+        self.out = out or sys.stderr
+        self.feed = Feed(err=self.out)
+        # zenoh's callbacks need the GIL to take a record in: let the page's work hand it over quickly.
+        sys.setswitchinterval(5e-4)
+        self.server = viser.ViserServer(host=host, port=port, label="flightstack ground station", verbose=False)
+        if self.server.get_port() != port:  # viser moves to the next free port by itself; say so instead
+            self.server.stop()
+            raise PortTaken(f"TCP port {port} on {host} is taken (another ground station?); choose --port")
+        self.url = f"http://{host}:{port}"
+        self.session = schema.open_session(connect, listen, mode)
+        self._sub = self.session.declare_subscriber(f"{schema.PREFIX}/**", self.feed.on_sample)
+        self.models: dict[int, VehicleModel] = {}
+        self.links: dict[int, VehicleLink] = {}
+        self.selected: int | None = None
+        self._wanted = select  # shown first once it is seen
+        self.waypoints: list[tuple[float, float, float]] = []  # added on the page: north, east, altitude (m)
+        self.frames = 0
+        self.panel_updates = 0
+        self._running = True
+        self._lock = threading.Lock()
+        add_ground(self.server.scene)
+        self._build_gui()
+
+    # --- the page --------------------------------------------------------------------------------------
+
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        self.vehicle_menu = gui.add_dropdown("Vehicle", ["(none yet)"], initial_value="(none yet)")
+        self.vehicle_menu.on_update(lambda _: self._select(self.vehicle_menu.value))
+        self.hud = gui.add_markdown("waiting for telemetry on zenoh …")
+        with gui.add_folder("Commands"):
+            self.arm_button = gui.add_button("Arm")
+            self.disarm_button = gui.add_button("Disarm")
+            self.takeoff_alt = gui.add_number("Take-off altitude (m)", 2.5, min=0.5, max=100.0, step=0.5)
+            self.takeoff_button = gui.add_button("Take off")
+            self.land_button = gui.add_button("Land")
+            self.rtl_button = gui.add_button("Return (RTL)")
+            self.hold_button = gui.add_button("Hold")
+            self.mission_button = gui.add_button("Start mission")
+        self.arm_button.on_click(lambda _: self._do(lambda link: link.arm()))
+        self.disarm_button.on_click(lambda _: self._do(lambda link: link.disarm()))
+        self.takeoff_button.on_click(lambda _: self._do(lambda link: link.takeoff(float(self.takeoff_alt.value))))
+        self.land_button.on_click(lambda _: self._do(lambda link: link.land()))
+        self.rtl_button.on_click(lambda _: self._do(lambda link: link.mode("RTL")))
+        self.hold_button.on_click(lambda _: self._do(lambda link: link.mode("HOLD")))
+        self.mission_button.on_click(lambda _: self._do(lambda link: link.start_mission()))
+        with gui.add_folder("Mission", expand_by_default=False):
+            self.plan_upload = gui.add_upload_button("Load .plan / WPL file")
+            self.wp = gui.add_vector3("Waypoint N, E, alt (m)", (5.0, 0.0, 3.0), step=0.5)
+            self.add_wp_button = gui.add_button("Add waypoint")
+            self.wp_list = gui.add_markdown("no waypoints added")
+            self.send_wp_button = gui.add_button("Upload waypoints")
+            self.clear_wp_button = gui.add_button("Clear list")
+        self.plan_upload.on_upload(self._on_plan)
+        self.add_wp_button.on_click(lambda _: self._add_waypoint())
+        self.send_wp_button.on_click(lambda _: self._send_waypoints())
+        self.clear_wp_button.on_click(lambda _: self._clear_waypoints())
+        with gui.add_folder("Controller and gains", expand_by_default=False):
+            self.controller_menu = gui.add_dropdown("Controller", ["ntsmc"], initial_value="ntsmc")
+            self.controller_button = gui.add_button("Use this controller")
+            self.param_name = gui.add_dropdown("Parameter", ["(fetch first)"], initial_value="(fetch first)")
+            self.param_value = gui.add_number("Value", 0.0, step=0.001)
+            self.param_button = gui.add_button("Set parameter")
+            self.fetch_button = gui.add_button("Fetch parameters")
+        self.controller_button.on_click(lambda _: self._set_controller())
+        self.param_name.on_update(lambda _: self._show_param())
+        self.param_button.on_click(lambda _: self._do(
+            lambda link: link.set_param(self.param_name.value, float(self.param_value.value))))
+        self.fetch_button.on_click(lambda _: self._do(lambda link: link.fetch_params()))
+        self.log = gui.add_markdown("")
+        with gui.add_folder("Plots"):
+            t = np.zeros(1)
+            self.error_plot = gui.add_uplot(
+                (t, t, t, t, t), (uplot.Series(label="t (s)"), *[uplot.Series(label=n, stroke=c, width=1.5)
+                                  for n, c in zip(("e_x m", "e_y m", "e_z m", "e_ψ rad"), RGB, strict=True)]),
+                title="Tracking error", aspect=1.6)
+            self.wrench_plot = gui.add_uplot(
+                (t, t, t, t, t), (uplot.Series(label="t (s)"), *[uplot.Series(label=n, stroke=c, width=1.0)
+                                  for n, c in zip(("T N", "τx N·m", "τy N·m", "τz N·m"), RGB, strict=True)]),
+                title="Thrust and torques (1 kHz)", aspect=1.6)
+            self.sigma_plot = gui.add_uplot(
+                (t, t, t, t, t), (uplot.Series(label="t (s)"), *[uplot.Series(label=n, stroke=c, width=1.0)
+                                  for n, c in zip(("σz", "σφ", "σθ", "σψ"), RGB, strict=True)]),
+                title="Sliding variables (1 kHz)", aspect=1.6)
+
+    def _select(self, label: str) -> None:
+        sysid = int(label.split()[-1]) if label.startswith("vehicle") else None
+        with self._lock:
+            self.selected = sysid
+
+    def _link(self, sysid: int) -> VehicleLink:
+        link = self.links.get(sysid)
+        if link is None:
+            link = self.links[sysid] = VehicleLink(sysid)
+        return link
+
+    def _do(self, action) -> None:
+        sysid = self.selected
+        if sysid is None:
+            return
+        action(self._link(sysid))
+
+    def _set_controller(self) -> None:
+        snap = self.feed.snapshot(self.selected) if self.selected else None
+        names = (snap or {}).get("status", {}) or {}
+        names = names.get("controllers") or []
+        if self.controller_menu.value in names:
+            self._do(lambda link: link.set_param("FS_CTRL", names.index(self.controller_menu.value)))
+
+    def _show_param(self) -> None:
+        link = self.links.get(self.selected) if self.selected else None
+        if link and self.param_name.value in link.params:
+            from gcs.commands import param_value
+
+            value, ptype = link.params[self.param_name.value]
+            self.param_value.value = param_value(value, ptype)
+
+    def _on_plan(self, event) -> None:
+        f = self.plan_upload.value
+        try:
+            mission = planfile.parse(f.content.decode("utf-8", errors="replace"), f.name)
+        except ValueError as e:
+            self._say(f"cannot use {f.name}: {e}")
+            return
+        self._do(lambda link: link.upload(mission.items, f.name))
+
+    def _add_waypoint(self) -> None:
+        n, e, alt = (float(c) for c in self.wp.value)
+        self.waypoints.append((n, e, alt))
+        self.wp_list.content = "\n".join(f"{i}. N {p[0]:g} E {p[1]:g} alt {p[2]:g} m"
+                                         for i, p in enumerate(self.waypoints, 1))
+
+    def _clear_waypoints(self) -> None:
+        self.waypoints.clear()
+        self.wp_list.content = "no waypoints added"
+
+    def _send_waypoints(self) -> None:
+        snap = self.feed.snapshot(self.selected) if self.selected else None
+        home = (snap or {}).get("status", {}) or {}
+        home = home.get("home")
+        if not self.waypoints or home is None:
+            self._say("add waypoints first" if not self.waypoints else "no home position from the vehicle yet")
+            return
+        items = waypoint_mission(self.waypoints, home)
+        self._do(lambda link: link.upload(items, f"{len(self.waypoints)} waypoints"))
+
+    def _say(self, text: str) -> None:
+        link = self.links.get(self.selected) if self.selected else None
+        if link:
+            link.say(text)
+        else:
+            print(f"gcs: {text}", file=self.out, flush=True)
+
+    # --- the loop --------------------------------------------------------------------------------------
+
+    def run(self, duration_s: float | None = None) -> None:
+        end = None if duration_s is None else time.monotonic() + duration_s
+        next_panel = 0.0
+        last = time.monotonic()
+        while self._running and (end is None or time.monotonic() < end):
+            now = time.monotonic()
+            self.frame(now - last)
+            last = now
+            if now >= next_panel:
+                next_panel = now + PANEL_S
+                self.panel()
+            time.sleep(max(0.0, FRAME_S - (time.monotonic() - now)))
+
+    def stop(self) -> None:
+        self._running = False
+
+    def frame(self, dt: float) -> None:
+        """The 3D scene of every vehicle."""
+        for sysid in self.feed.sysids():
+            pose = self.feed.pose(sysid)
+            if pose is None:
+                continue
+            state, rotors, age = pose
+            model = self.models.get(sysid)
+            if model is None:
+                model = self.models[sysid] = VehicleModel(self.server.scene, sysid)
+            model.pose(state, rotors if age < STALE_S else [0.0] * 4, dt)
+            if self.frames % 10 == 0:
+                snap = self.feed.snapshot(sysid)
+                model.paths(snap["trail"], snap["ref_trail"])
+                model.mission(snap["mission"])
+                model.lost(age > STALE_S)
+        self.frames += 1
+
+    def panel(self) -> None:
+        sysids = self.feed.sysids()
+        labels = [f"vehicle {s}" for s in sysids] or ["(none yet)"]
+        if tuple(self.vehicle_menu.options) != tuple(labels):
+            self.vehicle_menu.options = labels
+        if self._wanted in sysids:
+            self.selected, self._wanted = self._wanted, None
+            self.vehicle_menu.value = f"vehicle {self.selected}"
+        elif self.selected is None and sysids and self._wanted is None:
+            self.vehicle_menu.value = labels[0]
+            self.selected = sysids[0]
+        if self.selected is None:
+            return
+        snap = self.feed.snapshot(self.selected)
+        if snap is None:
+            return
+        self.hud.content = hud_text(snap, self.feed)
+        link = self.links.get(self.selected)
+        if link is not None:
+            self.log.content = "  \n".join(reversed(list(link.log)[-8:]))
+            names = sorted(link.params)
+            if names and tuple(self.param_name.options) != tuple(names):
+                self.param_name.options = names
+        controllers = ((snap["status"] or {}).get("controllers")) or []
+        if controllers and tuple(self.controller_menu.options) != tuple(controllers):
+            self.controller_menu.options = controllers
+        self._plots(snap)
+        self.panel_updates += 1
+
+    def _plots(self, snap: dict) -> None:
+        e = snap["errors"]
+        if len(e):
+            self.error_plot.data = tuple(np.ascontiguousarray(e[:, i]) for i in range(5))
+        t, v = snap["fast_t"], snap["fast_v"]
+        if len(t):
+            keep = t >= t[-1] - FAST_PLOT_S
+            t, v = t[keep], v[keep]
+            self.wrench_plot.data = (t, *(np.ascontiguousarray(v[:, i]) for i in range(4)))
+            self.sigma_plot.data = (t, *(np.nan_to_num(v[:, 8 + i]) for i in range(4)))
+
+    def close(self) -> bool:
+        """Stop the page and the links; False if the zenoh session would not close in time."""
+        self._running = False
+        for link in self.links.values():
+            link.close()
+        self.server.stop()
+        try:
+            self._sub.undeclare()
+        except Exception:
+            pass
+        return schema.close_session(self.session)
+
+
+def hud_text(snap: dict, feed: Feed) -> str:
+    state, status = snap["state"] or {}, snap["status"] or {}
+    pos = state.get("pos") or [0.0, 0.0, 0.0]
+    age = snap["age_s"]
+    link = "lost" if age > STALE_S else "ok"
+    battery = status.get("battery") or {}
+    lines = [
+        f"**vehicle {snap['sysid']}** · **{status.get('mode', '?')}** · "
+        f"{'**ARMED**' if status.get('armed') else 'disarmed'} · {'landed' if status.get('landed') else 'flying'}",
+        f"altitude {pos[2]:.2f} m · speed {state.get('speed', 0.0):.2f} m/s · position N {pos[0]:.2f} "
+        f"W {pos[1]:.2f} m",
+        f"battery {battery.get('percent', '?')} % ({battery.get('voltage', 0.0):.2f} V) · telemetry {link} "
+        f"({age:.1f} s) · controller {status.get('controller', '?')}",
+        f"tick rate {status.get('tick_rate_hz', 0.0):.0f} Hz · real-time factor {status.get('rtf', 0.0):.2f}× · "
+        f"overruns {status.get('overruns', 0)} · dropped {status.get('telemetry_dropped', 0)}",
+    ]
+    m = snap["mission"]
+    if m and m.get("total"):
+        lines.append(f"mission item {m['current']} of {m['total']} ({MISSION_STATES.get(m['state'], m['state'])})")
+    if feed.malformed or feed.unknown_version:
+        lines.append(f"⚠ dropped telemetry: {feed.malformed} malformed, {feed.unknown_version} of an unknown "
+                     f"schema version")
+    if snap["restarts"]:
+        lines.append(f"vehicle restarted {snap['restarts']}×")
+    events = snap["events"][-3:]
+    if events:
+        lines.append("  \n".join(f"› {text}" for _, text, _ in reversed(events)))
+    return "  \n".join(lines)
+
+
+MISSION_STATES = {1: "no mission", 2: "not started", 3: "active", 4: "paused", 5: "complete"}
+
+
+def waypoint_mission(points, home) -> list:
+    """Waypoints added on the page (north, east, altitude above home, m) → a take-off and the waypoints in
+    GLOBAL_RELATIVE_ALT_INT, through the vehicle's home (lat, lon, alt)."""
+    from pymavlink.dialects.v20 import common as M
+
+    origin = Home(float(home[0]), float(home[1]), float(home[2]))
+    items = [planfile.MissionItem(M.MAV_CMD_NAV_TAKEOFF, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, param4=float("nan"),
+                                  x=int(round(origin.lat_deg * 1e7)), y=int(round(origin.lon_deg * 1e7)),
+                                  z=float(points[0][2]))]
+    for n, e, alt in points:
+        lat, lon, _ = ned_to_geodetic(origin, n, e, 0.0)
+        items.append(planfile.MissionItem(M.MAV_CMD_NAV_WAYPOINT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                          param4=float("nan"), x=int(round(lat * 1e7)), y=int(round(lon * 1e7)),
+                                          z=float(alt)))
+    return items
+

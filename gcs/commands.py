@@ -1,0 +1,176 @@
+"""The ground station's MAVLink side: one link per vehicle, to its onboard port (UDP 14280 + I, sysid 1 + I),
+so that the GCS and API links (14550, 14540 + I) stay with QGroundControl and MAVSDK.
+
+A worker thread owns each connection: it sends a GCS heartbeat every second, runs the page's requests one
+after another (a command and its COMMAND_ACK, a parameter and its PARAM_VALUE, a mission upload with the
+protocol's retries) and keeps what the vehicle answered in `log`, which the page shows. The page never
+blocks on the network.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import struct
+import threading
+import time
+from collections import deque
+
+from pymavlink.dialects.v20 import common as M
+
+from flightstack.missionclient import MissionClient, MissionError, connect
+
+GCS_SYSID = 245  # not 255: QGroundControl's and MAVProxy's own id
+ACK_TIMEOUT_S = 3.0
+RESULTS = {v: k.removeprefix("MAV_RESULT_") for k, v in vars(M).items() if k.startswith("MAV_RESULT_")}
+# PX4 main/sub modes for DO_SET_MODE (flightcore.modes has the same table; the page may not import it).
+MODES = {"HOLD": (4, 3), "MISSION": (4, 4), "RTL": (4, 5), "LAND": (4, 6), "POSCTL": (3, 0), "OFFBOARD": (6, 0)}
+
+
+class VehicleLink:
+    def __init__(self, sysid: int, host: str = "127.0.0.1"):
+        self.sysid = sysid
+        self.instance = sysid - 1
+        self.conn = connect(f"udpout:{host}:{14280 + self.instance}", source_system=GCS_SYSID,
+                            source_component=M.MAV_COMP_ID_MISSIONPLANNER)
+        self.log: deque[str] = deque(maxlen=30)
+        self.params: dict[str, tuple[float, int]] = {}  # name → (value, MAV_PARAM_TYPE), as the vehicle said
+        self.param_count = 0
+        self._jobs: queue.Queue = queue.Queue()
+        self._running = True
+        self._next_beat = 0.0
+        self._thread = threading.Thread(target=self._run, name=f"mavlink-{sysid}", daemon=True)
+        self._thread.start()
+
+    def say(self, text: str) -> None:
+        self.log.append(f"{time.strftime('%H:%M:%S')} {text}")
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(timeout=2.0)
+        self.conn.close()
+
+    # --- what the page asks (returns at once) --------------------------------------------------------
+
+    def command(self, label: str, cmd: int, *params: float) -> None:
+        self._jobs.put(("command", label, cmd, params))
+
+    def arm(self) -> None:
+        self.command("arm", M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+
+    def disarm(self) -> None:
+        self.command("disarm", M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+
+    def takeoff(self, altitude_m: float) -> None:
+        # NAV_TAKEOFF's param7 is AMSL; NaN lets the vehicle use MIS_TAKEOFF_ALT — so set that parameter first.
+        self._jobs.put(("param", "MIS_TAKEOFF_ALT", float(altitude_m)))
+        self.command(f"take off to {altitude_m:g} m", M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan,
+                     math.nan, math.nan)
+
+    def land(self) -> None:
+        self.command("land", M.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+
+    def mode(self, name: str) -> None:
+        main, sub = MODES[name]
+        self.command(f"mode {name}", M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
+
+    def start_mission(self) -> None:
+        self.command("start mission", M.MAV_CMD_MISSION_START, 0, 0)
+
+    def set_param(self, name: str, value: float) -> None:
+        self._jobs.put(("param", name, float(value)))
+
+    def fetch_params(self) -> None:
+        self._jobs.put(("params",))
+
+    def upload(self, items: list, label: str) -> None:
+        """`items`: flightstack.planfile.MissionItem list."""
+        self._jobs.put(("mission", list(items), label))
+
+    # --- the worker ----------------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        while self._running:
+            self._beat()
+            try:
+                job = self._jobs.get(timeout=0.1)
+            except queue.Empty:
+                self._drain()
+                continue
+            try:
+                getattr(self, f"_do_{job[0]}")(*job[1:])
+            except Exception as e:  # one failed request must not end the link
+                self.say(f"{job[0]} failed: {type(e).__name__}: {e}")
+
+    def _beat(self) -> None:
+        now = time.monotonic()
+        if now >= self._next_beat:
+            self._next_beat = now + 1.0
+            self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE)
+
+    def _observe(self, m) -> None:
+        t = m.get_type()
+        if m.get_srcSystem() != self.sysid:
+            return
+        if t == "STATUSTEXT":
+            self.say(f"vehicle: {m.text}")
+        elif t == "PARAM_VALUE":
+            self.params[m.param_id] = (m.param_value, m.param_type)
+            self.param_count = m.param_count
+
+    def _drain(self) -> None:
+        while (m := self.conn.recv_match(blocking=False)) is not None:
+            self._observe(m)
+
+    def _wait(self, kind: str, match, timeout_s: float):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self._beat()
+            m = self.conn.recv_match(blocking=True, timeout=0.1)
+            if m is None:
+                continue
+            self._observe(m)
+            if m.get_type() == kind and m.get_srcSystem() == self.sysid and match(m):
+                return m
+        return None
+
+    def _do_command(self, label: str, cmd: int, params: tuple) -> None:
+        p = list(params) + [0.0] * (7 - len(params))
+        self.conn.mav.command_long_send(self.sysid, 1, cmd, 0, *p)
+        ack = self._wait("COMMAND_ACK", lambda m: m.command == cmd, ACK_TIMEOUT_S)
+        self.say(f"{label}: {RESULTS.get(ack.result, ack.result)}" if ack else f"{label}: no answer")
+
+    def _do_param(self, name: str, value: float) -> None:
+        ptype = self.params.get(name, (0.0, M.MAV_PARAM_TYPE_REAL32))[1]
+        wire = value
+        if ptype == M.MAV_PARAM_TYPE_INT32:  # PX4's bytewise INT32
+            wire = struct.unpack("<f", struct.pack("<i", int(round(value))))[0]
+        self.conn.mav.param_set_send(self.sysid, 1, name.encode(), wire, ptype)
+        echo = self._wait("PARAM_VALUE", lambda m: m.param_id == name, ACK_TIMEOUT_S)
+        if echo is None:
+            self.say(f"{name}: no answer")
+            return
+        now = param_value(echo.param_value, echo.param_type)
+        self.say(f"{name} = {now:g}" + ("" if math.isclose(now, value, rel_tol=1e-6, abs_tol=1e-9) else
+                                         f" (kept; {value:g} refused)"))
+
+    def _do_params(self) -> None:
+        self.conn.mav.param_request_list_send(self.sysid, 1)
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and (not self.param_count or len(self.params) < self.param_count):
+            self._wait("PARAM_VALUE", lambda m: False, 0.2)
+        self.say(f"{len(self.params)} parameters")
+
+    def _do_mission(self, items: list, label: str) -> None:
+        client = MissionClient(self.conn, self.sysid, observer=self._observe)
+        try:
+            client.upload(items)
+            self.say(f"{label}: {len(items)} items uploaded")
+        except MissionError as e:
+            self.say(f"{label}: {e}")
+
+
+def param_value(wire: float, ptype: int) -> float:
+    if ptype == M.MAV_PARAM_TYPE_INT32:
+        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+    return float(wire)

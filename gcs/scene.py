@@ -1,0 +1,109 @@
+"""The 3D scene: ground grid and home, and per vehicle a quadrotor posed by its attitude with spinning
+rotors and body axes, its flown trail, its reference path and its mission.
+
+Positions come in the local NWU frame of home (x north, y west, z up) — viser's world frame is z-up too,
+so they are drawn as they are. Rotors: 1 and 3 on the body ±x arm, 2 and 4 on ±y (flightmath.airframe).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+ARM_M = 0.23
+ROTOR_R = 0.11
+COLORS = [(230, 80, 60), (60, 120, 230), (40, 170, 90), (200, 150, 30), (150, 80, 200), (40, 170, 180)]
+SPIN_VISUAL = 0.02  # drawn rotor turns per radian of the real rotor: a turning, not a blur
+
+
+def color_of(sysid: int) -> tuple[int, int, int]:
+    return COLORS[(sysid - 1) % len(COLORS)]
+
+
+def _rot_z(angle: float) -> tuple[float, float, float, float]:
+    return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
+
+
+class VehicleModel:
+    def __init__(self, scene, sysid: int):
+        self.scene, self.sysid = scene, sysid
+        color = color_of(sysid)
+        root = f"/vehicles/{sysid}"
+        self.root = root
+        self.body = scene.add_frame(root, axes_length=0.35, axes_radius=0.012)  # body axes: FLU, red = forward
+        scene.add_box(f"{root}/hull", color=color, dimensions=(0.14, 0.14, 0.06))
+        scene.add_box(f"{root}/arm_x", color=(60, 60, 60), dimensions=(2 * ARM_M, 0.025, 0.02))
+        scene.add_box(f"{root}/arm_y", color=(60, 60, 60), dimensions=(0.025, 2 * ARM_M, 0.02))
+        self.rotors = []
+        for i, (x, y) in enumerate(((ARM_M, 0.0), (0.0, ARM_M), (-ARM_M, 0.0), (0.0, -ARM_M))):
+            hub = scene.add_frame(f"{root}/rotor{i + 1}", show_axes=False, position=(x, y, 0.04))
+            scene.add_cylinder(f"{root}/rotor{i + 1}/disc", radius=ROTOR_R, height=0.004, color=(30, 30, 30),
+                               opacity=0.35, wxyz=(math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0))
+            scene.add_box(f"{root}/rotor{i + 1}/blade", color=(20, 20, 20), dimensions=(2 * ROTOR_R, 0.02, 0.006))
+            self.rotors.append(hub)
+        self.label = scene.add_label(f"{root}/label", f"vehicle {sysid}", position=(0.0, 0.0, 0.25))
+        self._angles = [0.0] * 4
+        self._trail = self._ref = self._mission = None
+        self._mission_key = None
+        self._lost = False
+
+    def lost(self, lost: bool) -> None:
+        if lost != self._lost:
+            self._lost = lost
+            self.label.text = f"vehicle {self.sysid}" + (" (telemetry lost)" if lost else "")
+
+    def pose(self, state: dict, rotors_radps, dt: float) -> None:
+        self.body.position = tuple(state["pos"])
+        self.body.wxyz = tuple(state["quat"])
+        for i, hub in enumerate(self.rotors):
+            spin = 1.0 if i % 2 == 0 else -1.0  # 1, 3 turn one way, 2, 4 the other
+            self._angles[i] = (self._angles[i] + spin * rotors_radps[i] * dt * SPIN_VISUAL * 2 * math.pi) % (2 * math.pi)
+            hub.wxyz = _rot_z(self._angles[i])
+
+    def paths(self, trail: np.ndarray, ref: np.ndarray) -> None:
+        self._trail = self._polyline(f"/paths/{self.sysid}/flown", trail, color_of(self.sysid), self._trail)
+        self._ref = self._polyline(f"/paths/{self.sysid}/reference", ref, (120, 120, 120), self._ref)
+
+    def _polyline(self, name: str, points: np.ndarray, color, handle):
+        if len(points) < 2:
+            return handle
+        segments = np.stack([points[:-1], points[1:]], axis=1).astype(np.float32)
+        if handle is not None:
+            handle.remove()
+        return self.scene.add_line_segments(name, segments, color, thickness=2.0, thickness_units="screen")
+
+    def mission(self, mission: dict | None) -> None:
+        key = None if mission is None else (mission.get("total"), mission.get("current"), repr(mission.get("items")))
+        if key == self._mission_key:
+            return
+        self._mission_key = key
+        if self._mission is not None:
+            for h in self._mission:
+                h.remove()
+        self._mission = []
+        if not mission:
+            return
+        points = []
+        for it in mission.get("items", []):
+            if it.get("pos") is None or it["pos"][2] is None:
+                continue
+            p = tuple(float(c) for c in it["pos"])
+            points.append(p)
+            current = it["seq"] == mission.get("current")
+            self._mission.append(self.scene.add_icosphere(
+                f"/missions/{self.sysid}/wp{it['seq']}", radius=0.12 if current else 0.08,
+                color=(250, 200, 0) if current else (250, 140, 0), position=p))
+            self._mission.append(self.scene.add_label(f"/missions/{self.sysid}/wp{it['seq']}/label",
+                                                      f"{it['seq']} {it['kind']}", position=(0.0, 0.0, 0.15)))
+        if len(points) >= 2:
+            pts = np.array(points, dtype=np.float32)
+            self._mission.append(self.scene.add_line_segments(
+                f"/missions/{self.sysid}/legs", np.stack([pts[:-1], pts[1:]], axis=1), (250, 140, 0),
+                thickness=1.5, thickness_units="screen"))
+
+
+def add_ground(scene) -> None:
+    scene.add_grid("/ground", width=60.0, height=60.0, plane="xy", cell_size=1.0, section_size=5.0)
+    scene.add_frame("/home", axes_length=0.6, axes_radius=0.015)  # NWU: red north, green west, blue up
+    scene.add_label("/home/label", "home", position=(0.0, 0.0, 0.05))
