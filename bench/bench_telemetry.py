@@ -42,6 +42,25 @@ def tick_cost(n: int = 100_000) -> float:
     return cost
 
 
+def host_wake_baseline(n: int = 500) -> np.ndarray:
+    """What this host alone does to a thread woken every 20 ms (no zenoh, no work): ms from Event.set to
+    the thread running. A telemetry latency cannot be better than this."""
+    ev, lat, stamp = threading.Event(), [], [0.0]
+
+    def waiter():
+        while True:
+            ev.wait()
+            ev.clear()
+            lat.append(time.perf_counter() - stamp[0])
+
+    threading.Thread(target=waiter, daemon=True).start()
+    for _ in range(n):
+        stamp[0] = time.perf_counter()
+        ev.set()
+        time.sleep(0.02)
+    return np.array(lat) * 1e3
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=30.0)
@@ -49,6 +68,9 @@ def main() -> None:
     ap.add_argument("--port", type=int, default=8097)
     args = ap.parse_args()
     print(f"publisher: {tick_cost():.2f} µs per tick on the loop's side (in process, best case)")
+    base = host_wake_baseline()
+    print(f"host baseline, a thread woken every 20 ms with no other work: p50 {np.percentile(base, 50):.2f} ms, "
+          f"p99 {np.percentile(base, 99):.2f} ms, max {base.max():.2f} ms")
     from gcs.app import GroundStation
 
     proc = subprocess.Popen([sys.executable, "-m", "flightstack.cli", "up", "--no-gcs", "--speed", "1", "--hover",

@@ -31,6 +31,7 @@ class CoreLoop:
         self.telemetry = telemetry
         self.status_period_s = status_period_s
         self._next_status = time.perf_counter() + (status_period_s or 0.0)
+        self._status_mark = (time.perf_counter(), 0)  # (wall, ticks) at the last status line
         self._measured: tuple | None = None
         self.stats = TickStats()
         self.out = out or sys.stderr
@@ -45,14 +46,18 @@ class CoreLoop:
         self.running = False
 
     def status(self) -> None:
+        """One line of how it goes; from counters only (percentiles over the tick history would cost
+        ≈ 17 ms of held GIL, stalling ticks and the telemetry thread)."""
         m, t = self._measured, (self.core.last_t_us or 0) / 1e6
         if m is None:
             return
-        s = self.stats.summary()
-        p = s["period_us"]
-        rate = f"{1e6 / p['mean']:.0f} ticks/s ({1e3 / p['mean']:.1f}× real time)" if p else "—"
+        now, ticks = time.perf_counter(), self.stats.count
+        last_wall, last_ticks = self._status_mark
+        self._status_mark = (now, ticks)
+        rate = (ticks - last_ticks) / (now - last_wall) if now > last_wall else 0.0
+        text = f"{rate:.0f} ticks/s ({rate / 1000:.1f}× real time)" if rate else "—"
         self.say(f"t = {t:8.2f} s  {'ARMED' if self.core.armed else 'disarmed'}  position NWU "
-                 f"({m[0]:6.2f}, {m[1]:6.2f}, {m[2]:6.2f}) m  {rate}  overruns {s['overruns']}")
+                 f"({m[0]:6.2f}, {m[1]:6.2f}, {m[2]:6.2f}) m  {text}  overruns {self.stats.overruns}")
 
     def run(self) -> int:
         waiting_reported = False

@@ -52,7 +52,8 @@ class TelemetryPublisher:
         self._latest_lock = threading.Lock()
         enc_json = _encoding(schema.JSON_ENCODING, schema.JSON_SCHEMA)
         self._enc_json = enc_json
-        self._pubs = {topic: session.declare_publisher(schema.key(sysid, topic), encoding=enc_json)
+        # express: each record goes out at once, not held for a batch (latency over throughput)
+        self._pubs = {topic: session.declare_publisher(schema.key(sysid, topic), encoding=enc_json, express=True)
                       for topic in ("state", "setpoint", "control", "status", "mission", "events")}
         self._pubs["control/batch"] = session.declare_publisher(
             schema.key(sysid, "control/batch"), encoding=_encoding(schema.BATCH_ENCODING, schema.BATCH_SCHEMA))
