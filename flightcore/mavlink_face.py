@@ -27,6 +27,7 @@ from flightcore.offboard import setpoint_from_ned
 from flightcore.params import GAIN_PARAMS, ParamStore, ParamType
 from flightmath.frames import euler_nwu_to_ned, euler_to_quat, quat_nwu_to_ned, wrap_pi
 from flightmath.geo import Home, geodetic_to_ned, ned_to_geodetic
+from flightmath.hil import api_client_port
 
 M = mavlink
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: arm or disarm whatever the checks say
@@ -75,16 +76,17 @@ def param_from_wire(value: float, wire_type: int, ptype: ParamType) -> float:
 
 class MavlinkFace:
     def __init__(self, instance: int, core, params: ParamStore, home: Home, host: str = "127.0.0.1",
-                 tlog_path=None):
-        """`tlog_path`: where the GCS link's traffic is logged (.tlog), or None for no log."""
+                 tlog_path=None, remote: str = "127.0.0.1"):
+        """`host`: the address the links bind to; `remote`: where they send until someone speaks to them;
+        `tlog_path`: where the GCS link's traffic is logged (.tlog), or None for no log."""
         self.sysid = 1 + instance
         self.core, self.params, self.home = core, params, home
         tlog = Tlog(tlog_path) if tlog_path is not None else None
         # The third link is PX4's onboard one; the web ground station commands the vehicle there, leaving the
         # GCS and API links (and their peers) to QGroundControl and MAVSDK. Its telemetry comes over zenoh.
-        self.links = [UdpLink("gcs", 18570 + instance, ("127.0.0.1", 14550), self.sysid, host, tlog),
-                      UdpLink("api", 14580 + instance, ("127.0.0.1", 14540 + instance), self.sysid, host),
-                      UdpLink("onboard", 14280 + instance, ("127.0.0.1", 14030 + instance), self.sysid, host,
+        self.links = [UdpLink("gcs", 18570 + instance, (remote, 14550), self.sysid, host, tlog),
+                      UdpLink("api", 14580 + instance, (remote, api_client_port(instance)), self.sysid, host),
+                      UdpLink("onboard", 14280 + instance, (remote, 14030 + instance), self.sysid, host,
                               streams=False)]
         self.interval_us = {name: int(1e6 / hz) for name, hz in DEFAULT_RATES_HZ.items()}
         self._due: dict[str, int] = {}
@@ -277,7 +279,7 @@ class MavlinkFace:
         x, y, z = self.core.commander.home
         home = ned_to_geodetic(self.home, x, -y, -z)
         return {"battery": {"percent": b.percent, "voltage": round(b.voltage_v, 3), "remaining": b.remaining},
-                "home": list(home),
+                "home": list(home), "origin": [self.home.lat_deg, self.home.lon_deg, self.home.alt_m],
                 "links": {link.name: {"peer": f"{link.remote[0]}:{link.remote[1]}", "received": link.received,
                                       "bad_frames": link.bad_frames} for link in self.links},
                 "gcs_heartbeat_age_s": gcs_age, "data_link_lost": self._link_lost}

@@ -43,6 +43,12 @@ def sim_port(instance: int) -> int:
     return SIM_PORT_BASE + instance
 
 
+def api_client_port(instance: int) -> int:
+    """Where a vehicle's API link sends first: 14540 + I, and 14549 for every instance past 9, as PX4 does
+    (14540 + 10 would be the GCS port 14550; further on, the API links' own 14580 + I)."""
+    return 14540 + instance if instance <= 9 else 14549
+
+
 def new_mavlink(system_id: int, component_id: int) -> mavlink.MAVLink:
     """A MAVLink 2 codec with no file behind it: we pack and parse bytes ourselves."""
     mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)

@@ -18,12 +18,21 @@ def add_parser(sub) -> None:
     g.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     g.add_argument("--select", type=int, default=None, metavar="SYSID",
                    help="show this vehicle first (default: the first one seen)")
+    g.add_argument("--mavlink-host", action="append", default=[], metavar="[SYSID=]HOST",
+                   help="where the vehicles are: commands go to HOST's UDP 14280 + I, their onboard links "
+                        "(default 127.0.0.1; SYSID=HOST for one vehicle elsewhere; repeatable)")
     add_zenoh_options(g)
     g.set_defaults(handler=run_gcs)
 
 
 def run_gcs(args) -> int:
     err = check_zenoh(args)
+    hosts: dict = {}
+    for item in args.mavlink_host:
+        sysid, eq, host = item.rpartition("=")
+        if eq and not sysid.isdigit():
+            err = f"--mavlink-host {item!r}: expected HOST or SYSID=HOST"
+        hosts[int(sysid) if eq and sysid.isdigit() else None] = host
     if err is None and not 1 <= args.port <= 65535:
         err = f"--port must be in 1 … 65535, got {args.port}"
     if err:
@@ -33,7 +42,7 @@ def run_gcs(args) -> int:
 
     try:
         station = GroundStation(args.host, args.port, args.zenoh_connect, args.zenoh_listen, args.zenoh_mode,
-                                select=args.select)
+                                select=args.select, vehicle_hosts=hosts)
     except PortTaken as e:
         print(f"flightstack gcs: error: {e}", file=sys.stderr)
         return 2

@@ -16,7 +16,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from flightmath.hil import sim_port
+from flightmath.hil import api_client_port, sim_port
 
 PLACEMENTS = ("auto", "same", "split", "split-spin", "none")
 STOP_GRACE_S = 3.0
@@ -38,7 +38,9 @@ def add_parser(sub) -> None:
     p = sub.add_parser("up", help="start the simulator and the flight core together (the main job)",
                        description="Start sitl and core as child processes in lockstep; Ctrl-C stops both.")
     p.add_argument("--speed", type=float, default=1.0, help="0 = as fast as possible, 1 = real time")
-    p.add_argument("--instance", type=int, default=0)
+    p.add_argument("--instance", type=int, default=0, help="instance I (sysid 1 + I); a fleet's first")
+    p.add_argument("--vehicles", type=int, default=1, metavar="N",
+                   help="a fleet: N simulators and N cores, instances I … I + N − 1, homes 5 m apart eastwards")
     p.add_argument("--hover", type=float, default=None, metavar="ALT", help="arm, take off and hold ALT metres")
     p.add_argument("--controller", default="ntsmc")
     p.add_argument("--config", default="realistic")
@@ -63,9 +65,11 @@ def add_parser(sub) -> None:
     p.set_defaults(handler=run_up)
 
 
-def resolve_placement(placement: str, speed: float) -> str:
+def resolve_placement(placement: str, speed: float, vehicles: int = 1) -> str:
     if placement != "auto":
         return placement
+    if vehicles > 1:  # many processes on few CPUs: let the scheduler spread them
+        return "none"
     return "split-spin" if speed == 0 and len(os.sched_getaffinity(0)) > 1 else "same"
 
 
@@ -78,39 +82,68 @@ def _cpus(placement: str) -> tuple[int | None, int | None]:
     return cpus[0], cpus[0]
 
 
+HOME_SPACING_M = 5.0  # a fleet's homes lie on a line eastwards, this far apart
+
+
+def fleet(args) -> list[int]:
+    return list(range(args.instance, args.instance + args.vehicles))
+
+
+def home_of(k: int) -> str:
+    """Vehicle k of a fleet: PX4's default home moved k × HOME_SPACING_M east (LAT,LON,ALT)."""
+    from flightmath.geo import DEFAULT_HOME, ned_to_geodetic
+
+    lat, lon, alt = ned_to_geodetic(DEFAULT_HOME, 0.0, k * HOME_SPACING_M, 0.0)
+    return f"{lat:.8f},{lon:.8f},{alt:.3f}"
+
+
 def build_children(args) -> list[Child]:
     py = [sys.executable, "-m", "flightstack.cli"]
-    placement = resolve_placement(args.placement, args.speed)
-    sim_cpu, core_cpu = _cpus(placement)
-    sitl = py + ["sitl", "--instance", str(args.instance), "--speed", str(args.speed), "--config", args.config,
-                 "--disturbance", args.disturbance, "--seed", str(args.seed)]
-    if args.duration is not None:
-        sitl += ["--duration", str(args.duration)]
-    if args.log:
-        sitl += ["--log", args.log]
-    core = py + ["core", "--instance", str(args.instance), "--controller", args.controller, "--config", args.config]
-    if args.hover is not None:
-        core += ["--hover", str(args.hover)]
-    if args.stats:
-        core += ["--stats", args.stats]
-    if args.params:
-        core += ["--params", str(args.params)]
-    if args.log_dir:
-        core += ["--log-dir", str(args.log_dir)]
-    if args.no_telemetry:
-        core.append("--no-telemetry")
-    if sim_cpu is not None:
-        sitl += ["--cpu", str(sim_cpu)]
-        core += ["--cpu", str(core_cpu)]
-    if placement == "split-spin":
-        sitl.append("--busy-poll")
-        core.append("--busy-poll")
+    placement = resolve_placement(args.placement, args.speed, args.vehicles)
     zenoh = zenoh_args(args)
-    children = [Child("sitl", sitl), Child("core", core + zenoh)]
+    children = []
+    for k, instance in enumerate(fleet(args)):
+        sim_cpu, core_cpu = _cpus(placement)
+        sitl = py + ["sitl", "--instance", str(instance), "--speed", str(args.speed), "--config", args.config,
+                     "--disturbance", args.disturbance, "--seed", str(args.seed + k), "--home", home_of(k)]
+        if args.duration is not None:
+            sitl += ["--duration", str(args.duration)]
+        if args.log:
+            sitl += ["--log", _per_vehicle(args.log, k, args.vehicles)]
+        core = py + ["core", "--instance", str(instance), "--controller", args.controller, "--config", args.config,
+                     "--home", home_of(k)]
+        if args.hover is not None:
+            core += ["--hover", str(args.hover)]
+        if args.stats:
+            core += ["--stats", _per_vehicle(args.stats, k, args.vehicles)]
+        if args.params:
+            core += ["--params", _per_vehicle(str(args.params), k, args.vehicles)]
+        if args.log_dir:
+            core += ["--log-dir", _per_vehicle(str(args.log_dir), k, args.vehicles)]
+        if args.no_telemetry:
+            core.append("--no-telemetry")
+        if sim_cpu is not None:
+            sitl += ["--cpu", str(sim_cpu)]
+            core += ["--cpu", str(core_cpu)]
+        if placement == "split-spin":
+            sitl.append("--busy-poll")
+            core.append("--busy-poll")
+        suffix = "" if args.vehicles == 1 else f"-{instance}"
+        children += [Child(f"sitl{suffix}", sitl), Child(f"core{suffix}", core + zenoh)]
     if not args.no_gcs:
         children.append(Child("gcs", py + ["gcs", "--host", args.gcs_host, "--port", str(args.gcs_port),
                                            "--select", str(1 + args.instance)] + zenoh))
     return children
+
+
+def _per_vehicle(path: str, k: int, n: int) -> str:
+    """One file (or directory) per vehicle of a fleet: NAME-k.EXT; a single vehicle keeps the name."""
+    if n == 1:
+        return str(path)
+    from pathlib import Path
+
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}-{k}{p.suffix}"))
 
 
 def zenoh_args(args) -> list[str]:
@@ -172,6 +205,10 @@ def check_up_args(args) -> str | None:
 
     if not 0 <= args.instance <= 255:
         return f"--instance must be in 0 … 255, got {args.instance}"
+    if not 1 <= args.vehicles <= 256 - args.instance:
+        return f"--vehicles must be in 1 … {256 - args.instance} from instance {args.instance}, got {args.vehicles}"
+    if args.vehicles > 1 and args.placement in ("same", "split", "split-spin"):
+        return f"--placement {args.placement} pins one vehicle's pair; a fleet runs with --placement none (or auto)"
     if not (math.isfinite(args.speed) and args.speed >= 0):
         return f"--speed must be ≥ 0 (0 = as fast as possible), got {args.speed}"
     if args.controller not in CONTROLLER_NAMES:
@@ -189,10 +226,35 @@ def check_up_args(args) -> str | None:
     err = check_zenoh(args)
     if err:
         return err
+    taken = taken_ports(fleet(args))
+    if taken:
+        return (f"ports taken, so another vehicle (or program) uses these instances: {', '.join(taken)}; "
+                f"choose another --instance")
     if not args.no_gcs and not tcp_port_free(args.gcs_host, args.gcs_port):
         return (f"the ground station's port {args.gcs_host}:{args.gcs_port} is taken (another ground station?); "
                 f"choose --gcs-port or --no-gcs")
     return None
+
+
+def taken_ports(instances) -> list[str]:
+    """The ports of these instances that something already holds: the simulator's TCP port and the links'
+    UDP ports (a second `up` on the same instance, or anything else)."""
+    import socket
+
+    taken = []
+    for i in instances:
+        for kind, port, what in ((socket.SOCK_STREAM, sim_port(i), "tcp"), (socket.SOCK_DGRAM, 18570 + i, "udp"),
+                                 (socket.SOCK_DGRAM, 14580 + i, "udp"), (socket.SOCK_DGRAM, 14280 + i, "udp")):
+            s = socket.socket(socket.AF_INET, kind)
+            if kind == socket.SOCK_STREAM:
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                taken.append(f"{what} {port} (instance {i})")
+            finally:
+                s.close()
+    return taken
 
 
 def tcp_port_free(host: str, port: int) -> bool:
@@ -223,15 +285,20 @@ def run_up(args) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     launcher.start()
-    placement = resolve_placement(args.placement, args.speed)
+    placement = resolve_placement(args.placement, args.speed, args.vehicles)
     sim_cpu, core_cpu = _cpus(placement)
-    launcher.say(f"sitl  pid {children[0].proc.pid}: simulator instance {args.instance} on tcp 127.0.0.1:"
-                 f"{sim_port(args.instance)}, speed {args.speed:g}, config {args.config}"
-                 + (f", cpu {sim_cpu}" if sim_cpu is not None else ""))
-    launcher.say(f"core  pid {children[1].proc.pid}: flight core, controller {args.controller}"
-                 + (f", hover at {args.hover:g} m" if args.hover is not None else ", disarmed")
-                 + (f", cpu {core_cpu}" if core_cpu is not None else ""))
+    by_name = {c.name: c for c in children}
+    for k, instance in enumerate(fleet(args)):
+        suffix = "" if args.vehicles == 1 else f"-{instance}"
+        sim, core = by_name[f"sitl{suffix}"], by_name[f"core{suffix}"]
+        launcher.say(f"sitl{suffix}  pid {sim.proc.pid}: simulator instance {instance} on tcp 127.0.0.1:"
+                     f"{sim_port(instance)}, speed {args.speed:g}, config {args.config}, home {home_of(k)}"
+                     + (f", cpu {sim_cpu}" if sim_cpu is not None else ""))
+        launcher.say(f"core{suffix}  pid {core.proc.pid}: flight core sysid {1 + instance}, controller "
+                     f"{args.controller}" + (f", hover at {args.hover:g} m" if args.hover is not None else ", disarmed")
+                     + f"; MAVLink udp {18570 + instance} → 14550, {14580 + instance} → {api_client_port(instance)}"
+                     + (f", cpu {core_cpu}" if core_cpu is not None else ""))
     if not args.no_gcs:
-        launcher.say(f"gcs   pid {children[2].proc.pid}: ground station on http://{args.gcs_host}:{args.gcs_port}")
-    launcher.say(f"placement {placement}; Ctrl-C stops {'all three' if not args.no_gcs else 'both'}")
+        launcher.say(f"gcs   pid {by_name['gcs'].proc.pid}: ground station on http://{args.gcs_host}:{args.gcs_port}")
+    launcher.say(f"placement {placement}; Ctrl-C stops them all")
     return launcher.watch()

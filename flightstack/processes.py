@@ -50,6 +50,7 @@ def add_parsers(sub) -> None:
     s.add_argument("--stall-timeout", type=float, default=1.0, help="report a stall after this many seconds")
     s.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
     s.add_argument("--busy-poll", action="store_true", help="spin on the socket instead of sleeping (a CPU each)")
+    s.add_argument("--host", default="127.0.0.1", help="address the lockstep link listens on (0.0.0.0: any)")
     s.set_defaults(handler=run_sitl)
 
     c = sub.add_parser("core", help="the flight core: the 1 kHz tick, connected to the simulator",
@@ -71,6 +72,11 @@ def add_parsers(sub) -> None:
     c.add_argument("--busy-poll", action="store_true", help="spin on the socket instead of sleeping (a CPU each)")
     add_zenoh_options(c)
     c.add_argument("--no-telemetry", action="store_true", help="publish no zenoh telemetry")
+    c.add_argument("--home", default=None, help="LAT,LON,ALT of the local frame's origin: the simulator's --home")
+    c.add_argument("--sim-host", default="127.0.0.1", help="the simulator's address")
+    c.add_argument("--mavlink-host", default="127.0.0.1", help="address the MAVLink links bind to (0.0.0.0: any)")
+    c.add_argument("--mavlink-remote", default="127.0.0.1",
+                   help="where the links send until a client speaks: QGroundControl's and the API client's host")
     c.set_defaults(handler=run_core)
 
 
@@ -90,7 +96,35 @@ def check_zenoh(args) -> str | None:
             return f"zenoh endpoint {e!r} is not of the form tcp/HOST:PORT"
     if args.zenoh_mode == "client" and not args.zenoh_connect:
         return "--zenoh-mode client needs --zenoh-connect ENDPOINT"
+    for e in args.zenoh_connect:  # zenoh itself would retry in silence: say so now instead
+        problem = unreachable(e)
+        if problem:
+            return f"cannot reach the zenoh endpoint {e} ({problem}); is the router running?"
     return None
+
+
+def unreachable(endpoint: str, timeout_s: float = 3.0, attempts: int = 10) -> str | None:
+    """Why a tcp/HOST:PORT endpoint takes no connection (None if it does, or for other protocols). A
+    router starting at the same moment (docker compose) gets a few seconds."""
+    import socket
+    import time
+
+    proto, _, rest = endpoint.partition("/")
+    if proto != "tcp":
+        return None
+    host, _, port = rest.rpartition(":")
+    if not port.isdigit():
+        return "no port"
+    host = host.strip("[]")
+    why = None
+    for _ in range(attempts):
+        try:
+            socket.create_connection((host, int(port)), timeout=timeout_s).close()
+            return None
+        except OSError as e:
+            why = e.strerror or str(e)
+            time.sleep(0.3)
+    return why
 
 
 def instance_dir(instance: int) -> Path:
@@ -157,7 +191,7 @@ def run_sitl(args) -> int:
                          seed=args.seed)
     log = StateLog(args.log) if args.log else None
     server = LockstepServer(vehicle, args.instance, args.speed, home, log, args.stall_timeout, args.duration,
-                            busy_poll=args.busy_poll)
+                            host=args.host, busy_poll=args.busy_poll)
     install_stop_handlers()
     try:
         server.listen()
@@ -185,11 +219,18 @@ def run_core(args) -> int:
         err = f"--hover altitude must be in (0, 500] m, got {args.hover}"
     if err is None:
         err = check_zenoh(args)
+    from flightmath.geo import DEFAULT_HOME, Home
+
+    home = DEFAULT_HOME
+    if err is None and args.home is not None:
+        try:
+            home = Home.parse(args.home)
+        except ValueError as e:
+            err = str(e)
     if err:
         return _fail("core", err)
     from flightcore.mavlink_face import MavlinkFace
     from flightcore.params import ParamStore
-    from flightmath.geo import DEFAULT_HOME
 
     session = None
     if not args.no_telemetry:  # opened before pinning: zenoh's own threads keep every CPU
@@ -214,7 +255,7 @@ def run_core(args) -> int:
     if not args.no_mavlink:
         try:
             tlog = new_tlog_path(log_dir)
-            face = MavlinkFace(args.instance, core, params, DEFAULT_HOME, tlog_path=tlog)
+            face = MavlinkFace(args.instance, core, params, home, args.mavlink_host, tlog, args.mavlink_remote)
             print(f"core: MAVLink on udp {18570 + args.instance} → 14550 (GCS) and {14580 + args.instance} → "
                   f"{14540 + args.instance} (API); GCS traffic logged to {tlog}", file=sys.stderr)
         except OSError as e:
@@ -228,7 +269,7 @@ def run_core(args) -> int:
             face.close()
         return _leave(session, _fail("core", f"cannot write the tick log: {e}"))
     print(f"core: each tick logged to {flog.path}", file=sys.stderr)
-    loop = CoreLoop(core, SimLink(args.instance), args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face,
+    loop = CoreLoop(core, SimLink(args.instance, args.sim_host), args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face,
                     flog=flog)
     telemetry = None
     if session is not None:
@@ -298,6 +339,7 @@ def start_telemetry(args, session, loop, face):
     publisher = TelemetryPublisher(session, sysid, describe)
     if face is not None:
         face.on_text = publisher.event
-    ends = ", ".join([schema.DEFAULT_ENDPOINT, *args.zenoh_connect, *args.zenoh_listen])
+    ends = ", ".join([*([schema.DEFAULT_ENDPOINT] if args.zenoh_mode == "peer" else []), *args.zenoh_connect,
+                      *args.zenoh_listen])
     print(f"core: telemetry on zenoh as {schema.key(sysid, '…')} ({args.zenoh_mode}; {ends})", file=sys.stderr)
     return publisher

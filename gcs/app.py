@@ -18,7 +18,7 @@ import viser
 import viser.uplot as uplot
 
 from flightmath import telemetry as schema
-from flightmath.geo import Home, ned_to_geodetic
+from flightmath.geo import Home, geodetic_to_ned, ned_to_geodetic
 from flightstack import planfile
 from gcs.commands import VehicleLink
 from gcs.feed import STALE_S, Feed
@@ -36,7 +36,7 @@ class PortTaken(OSError):
 
 class GroundStation:
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, connect=(), listen=(), mode: str = "peer",
-                 out=None, select: int | None = None):
+                 out=None, select: int | None = None, vehicle_hosts: dict | None = None):
         self.out = out or sys.stderr
         self.feed = Feed(err=self.out)
         # zenoh's callbacks need the GIL to take a record in: let the page's work hand it over quickly.
@@ -51,7 +51,10 @@ class GroundStation:
         self.models: dict[int, VehicleModel] = {}
         self.links: dict[int, VehicleLink] = {}
         self.selected: int | None = None
+        # where the vehicles' onboard MAVLink links are: {sysid: host}, None the default for the rest
+        self.vehicle_hosts = vehicle_hosts or {}
         self._wanted = select  # shown first once it is seen
+        self._reference: Home | None = None  # the page's frame: the first vehicle origin seen
         self.waypoints: list[tuple[float, float, float]] = []  # added on the page: north, east, altitude (m)
         self.frames = 0
         self.panel_updates = 0
@@ -130,7 +133,8 @@ class GroundStation:
     def _link(self, sysid: int) -> VehicleLink:
         link = self.links.get(sysid)
         if link is None:
-            link = self.links[sysid] = VehicleLink(sysid)
+            host = self.vehicle_hosts.get(sysid, self.vehicle_hosts.get(None, "127.0.0.1"))
+            link = self.links[sysid] = VehicleLink(sysid, host)
         return link
 
     def _do(self, action) -> None:
@@ -218,13 +222,25 @@ class GroundStation:
             model = self.models.get(sysid)
             if model is None:
                 model = self.models[sysid] = VehicleModel(self.server.scene, sysid)
+                print(f"gcs: vehicle {sysid} seen", file=self.out, flush=True)
             model.pose(state, rotors if age < STALE_S else [0.0] * 4, dt)
             if self.frames % 10 == 0:
                 snap = self.feed.snapshot(sysid)
+                model.place(self._offset((snap["status"] or {}).get("origin")))
                 model.paths(snap["trail"], snap["ref_trail"])
                 model.mission(snap["mission"])
                 model.lost(age > STALE_S)
         self.frames += 1
+
+    def _offset(self, origin) -> tuple[float, float, float]:
+        """Where a vehicle's local origin lies in the page's frame (NWU of the first origin seen)."""
+        if not origin:
+            return (0.0, 0.0, 0.0)
+        here = Home(float(origin[0]), float(origin[1]), float(origin[2]))
+        if self._reference is None:
+            self._reference = here
+        n, e, d = geodetic_to_ned(self._reference, here.lat_deg, here.lon_deg, here.alt_m)
+        return (n, -e, -d)
 
     def panel(self) -> None:
         sysids = self.feed.sysids()

@@ -29,7 +29,11 @@ class VehicleModel:
     def __init__(self, scene, sysid: int):
         self.scene, self.sysid = scene, sysid
         color = color_of(sysid)
-        root = f"/vehicles/{sysid}"
+        # Everything of one vehicle hangs under /fleet/<sysid>, placed at its local origin's offset from the
+        # page's reference, so a fleet with homes apart is drawn apart.
+        self.base = f"/fleet/{sysid}"
+        self.origin = scene.add_frame(self.base, show_axes=False)
+        root = f"{self.base}/body"
         self.root = root
         self.body = scene.add_frame(root, axes_length=0.35, axes_radius=0.012)  # body axes: FLU, red = forward
         scene.add_box(f"{root}/hull", color=color, dimensions=(0.14, 0.14, 0.06))
@@ -48,6 +52,9 @@ class VehicleModel:
         self._mission_key = None
         self._lost = False
 
+    def place(self, offset_nwu) -> None:
+        self.origin.position = tuple(float(c) for c in offset_nwu)
+
     def lost(self, lost: bool) -> None:
         if lost != self._lost:
             self._lost = lost
@@ -62,8 +69,8 @@ class VehicleModel:
             hub.wxyz = _rot_z(self._angles[i])
 
     def paths(self, trail: np.ndarray, ref: np.ndarray) -> None:
-        self._trail = self._polyline(f"/paths/{self.sysid}/flown", trail, color_of(self.sysid), self._trail)
-        self._ref = self._polyline(f"/paths/{self.sysid}/reference", ref, (120, 120, 120), self._ref)
+        self._trail = self._polyline(f"{self.base}/flown", trail, color_of(self.sysid), self._trail)
+        self._ref = self._polyline(f"{self.base}/reference", ref, (120, 120, 120), self._ref)
 
     def _polyline(self, name: str, points: np.ndarray, color, handle):
         if len(points) < 2:
@@ -92,14 +99,15 @@ class VehicleModel:
             points.append(p)
             current = it["seq"] == mission.get("current")
             self._mission.append(self.scene.add_icosphere(
-                f"/missions/{self.sysid}/wp{it['seq']}", radius=0.12 if current else 0.08,
+                f"{self.base}/mission/wp{it['seq']}", radius=0.12 if current else 0.08,
                 color=(250, 200, 0) if current else (250, 140, 0), position=p))
-            self._mission.append(self.scene.add_label(f"/missions/{self.sysid}/wp{it['seq']}/label",
-                                                      f"{it['seq']} {it['kind']}", position=(0.0, 0.0, 0.15)))
+            # the label is the sphere's child: it goes when the sphere goes
+            self.scene.add_label(f"{self.base}/mission/wp{it['seq']}/label", f"{it['seq']} {it['kind']}",
+                                 position=(0.0, 0.0, 0.15))
         if len(points) >= 2:
             pts = np.array(points, dtype=np.float32)
             self._mission.append(self.scene.add_line_segments(
-                f"/missions/{self.sysid}/legs", np.stack([pts[:-1], pts[1:]], axis=1), (250, 140, 0),
+                f"{self.base}/mission/legs", np.stack([pts[:-1], pts[1:]], axis=1), (250, 140, 0),
                 thickness=1.5, thickness_units="screen"))
 
 

@@ -40,6 +40,33 @@ def free_instance() -> int:
     raise RuntimeError(f"no free simulator instance in {INSTANCES}")
 
 
+def free_instances(n: int) -> int:
+    """The first of n consecutive instances, all reserved for this test (a fleet)."""
+    LOCK_DIR.mkdir(exist_ok=True)
+    for _ in range(200):
+        first = random.randrange(INSTANCES.start, INSTANCES.stop - n)
+        got = []
+        for inst in range(first, first + n):
+            if inst in _held:
+                break
+            f = open(LOCK_DIR / f"{inst}.lock", "a")
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                f.close()
+                break
+            if not _ports_free(inst):
+                f.close()
+                break
+            got.append((inst, f))
+        if len(got) == n:
+            _held.update(got)
+            return first
+        for _, f in got:
+            f.close()
+    raise RuntimeError(f"no {n} consecutive free instances in {INSTANCES}")
+
+
 def _ports_free(inst: int) -> bool:
     """The simulator's TCP port and the vehicle's UDP ports (its links and the API client's port): instance
     I's API link port 14580 + I is instance I + 40's client port, so both kinds are checked."""

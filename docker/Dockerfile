@@ -1,0 +1,23 @@
+# flightstack: one image for every service (sitl, core, gcs); the command picks the subcommand.
+FROM python:3.11-slim
+
+# No compiler needed: every dependency ships wheels for linux/amd64 and arm64.
+ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 PYTHONUNBUFFERED=1
+
+WORKDIR /src
+COPY pyproject.toml README.md ./
+COPY flightmath ./flightmath
+COPY sitl ./sitl
+COPY flightcore ./flightcore
+COPY flightstack ./flightstack
+COPY gcs ./gcs
+RUN pip install . && rm -rf /src
+
+# Run as a user of its own; parameters and logs live in its home (a volume in compose).
+RUN useradd --create-home --uid 1000 flight
+USER flight
+WORKDIR /home/flight
+ENV XDG_DATA_HOME=/home/flight/data
+
+ENTRYPOINT ["flightstack"]
+CMD ["--help"]

@@ -1,0 +1,72 @@
+# flightstack in containers: a zenoh router and one vehicle (sitl + core) with the ground station.
+#   docker compose -f docker/compose.yaml up --build
+# then open http://127.0.0.1:8080. A second vehicle: add --profile fleet (see docker/README.md).
+name: flightstack
+
+x-flightstack: &flightstack
+  image: flightstack:latest
+  restart: unless-stopped
+
+services:
+  zenoh:
+    image: eclipse/zenoh:1.10.2  # the official router image, the version of the eclipse-zenoh the project uses
+    command: ["-c", "/etc/zenoh/zenoh.json5"]
+    volumes:
+      - ./zenoh.json5:/etc/zenoh/zenoh.json5:ro
+    ports:
+      - "127.0.0.1:7447:7447"  # zenoh clients on the host (e.g. a user's script) reach every vehicle here
+
+  sitl:
+    <<: *flightstack
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    command: ["sitl", "--instance", "0", "--speed", "1", "--host", "0.0.0.0"]
+
+  core:
+    <<: *flightstack
+    depends_on: [sitl, zenoh]
+    command: ["core", "--instance", "0", "--sim-host", "sitl",
+              "--mavlink-host", "0.0.0.0", "--mavlink-remote", "host.docker.internal",
+              "--zenoh-mode", "client", "--zenoh-connect", "tcp/zenoh:7447"]
+    extra_hosts:
+      - "host.docker.internal:host-gateway"  # the vehicle sends to QGroundControl (14550) and MAVSDK (14540) there
+    ports:
+      - "18570:18570/udp"  # the GCS link: QGroundControl on the host speaks to it, and is answered
+      - "14580:14580/udp"  # the API link: MAVSDK / pymavlink on the host
+    volumes:
+      - core-data:/home/flight/data  # parameters and logs, per instance
+
+  gcs:
+    <<: *flightstack
+    depends_on: [zenoh, core]
+    command: ["gcs", "--host", "0.0.0.0", "--port", "8080", "--select", "1",
+              "--mavlink-host", "core", "--mavlink-host", "2=core-1",
+              "--zenoh-mode", "client", "--zenoh-connect", "tcp/zenoh:7447"]
+    ports:
+      - "127.0.0.1:8080:8080"  # the page, on the host's loopback only
+
+  # A second vehicle (instance 1, sysid 2): docker compose -f docker/compose.yaml --profile fleet up
+  sitl-1:
+    <<: *flightstack
+    profiles: [fleet]
+    command: ["sitl", "--instance", "1", "--speed", "1", "--host", "0.0.0.0",
+              "--home", "47.397742,8.545660,488"]
+
+  core-1:
+    <<: *flightstack
+    profiles: [fleet]
+    depends_on: [sitl-1, zenoh]
+    command: ["core", "--instance", "1", "--sim-host", "sitl-1", "--home", "47.397742,8.545660,488",
+              "--mavlink-host", "0.0.0.0", "--mavlink-remote", "host.docker.internal",
+              "--zenoh-mode", "client", "--zenoh-connect", "tcp/zenoh:7447"]
+    extra_hosts:
+      - "host.docker.internal:host-gateway"
+    ports:
+      - "18571:18571/udp"
+      - "14581:14581/udp"
+    volumes:
+      - core-data:/home/flight/data
+
+volumes:
+  core-data:
