@@ -98,8 +98,9 @@ def telemetry_cost(work: Path, seconds: float, repeats: int = 3) -> None:
             runs[key].append((s["compute_us"]["p50"], s["compute_us"]["p99"], 1000.0 / float(np.mean(periods))))
     for key in ("on", "off"):
         a = np.array(runs[key])
-        print(f"  telemetry {key:3s}: core compute p50 {a[:, 0].mean():5.1f} µs (runs {', '.join(f'{v:.1f}' for v in a[:, 0])}),"
-              f" p99 {a[:, 1].mean():5.0f} µs; real-time factor {a[:, 2].mean():4.1f}×")
+        each = ", ".join(f"{v:.1f}" for v in a[:, 0])
+        print(f"  telemetry {key:3s}: core compute p50 {a[:, 0].mean():5.1f} µs (runs {each}), "
+              f"p99 {a[:, 1].mean():5.0f} µs; real-time factor {a[:, 2].mean():4.1f}×")
     on, off = np.array(runs["on"]), np.array(runs["off"])
     print(f"  ratio on/off: compute p50 {on[:, 0].mean() / off[:, 0].mean():.3f}, real-time factor "
           f"{on[:, 2].mean() / off[:, 2].mean():.3f}")

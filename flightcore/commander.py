@@ -89,7 +89,8 @@ def _arm(s: Status, r: Arm, c: Conditions) -> Decision:
     if not r.force and c.prearm_errors:
         return Decision(s, False, "arming refused: pre-arm check failed: " + "; ".join(c.prearm_errors))
     mode = Mode.AUTO_LOITER if s.mode in (Mode.AUTO_LAND, Mode.AUTO_RTL, Mode.AUTO_TAKEOFF) else s.mode
-    return Decision(replace(s, armed=True, mode=mode), True, "armed", "mission" if mode is Mode.AUTO_MISSION else "hold")
+    action = "mission" if mode is Mode.AUTO_MISSION else "hold"
+    return Decision(replace(s, armed=True, mode=mode), True, "armed", action)
 
 
 def _disarm(s: Status, r: Disarm, c: Conditions) -> Decision:

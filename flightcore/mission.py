@@ -112,7 +112,8 @@ def parse_item(w: WireItem, home: Home, fence_hor_m: float = 0.0, fence_ver_m: f
     radius = None
     if kind == "waypoint" and w.param2 != 0.0:
         if not (math.isfinite(w.param2) and 0.0 < w.param2 <= 100.0):
-            return Rejection(M.MAV_MISSION_INVALID_PARAM2, f"{where}: acceptance radius {w.param2} m is outside (0, 100]")
+            return Rejection(M.MAV_MISSION_INVALID_PARAM2,
+                             f"{where}: acceptance radius {w.param2} m is outside (0, 100]")
         radius = w.param2
     yaw = None
     if kind in ("waypoint", "takeoff", "land", "loiter") and not math.isnan(w.param4):

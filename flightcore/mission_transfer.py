@@ -29,7 +29,6 @@ RETRY_S = 0.25
 TIMEOUT_S = 5.0
 DOWNLOAD_IDLE_S = 2.0  # a download counts as going on this long after its last request
 MISSION = M.MAV_MISSION_TYPE_MISSION
-RESULT_NAMES = {getattr(M, n): n for n in dir(M) if n.startswith("MAV_MISSION_") and not n.startswith("MAV_MISSION_TYPE")}
 
 
 @dataclass

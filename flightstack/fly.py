@@ -32,7 +32,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser("fly", help="upload a .plan / QGC WPL mission, arm, fly it and wait for the end",
                        description=__doc__, formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
     p.add_argument("file", help="QGroundControl .plan (JSON) or QGC WPL 110 waypoint file")
-    p.add_argument("--instance", type=int, default=0, help="vehicle instance I: sysid 1 + I, port 14540 + I")
+    p.add_argument("--instance", type=int, default=0,
+                   help="vehicle instance I: sysid 1 + I, port 14540 + I (14549 past instance 9, as PX4)")
     p.add_argument("--connect", default=None, metavar="URL",
                    help="pymavlink connection (default udpin:127.0.0.1:14540+I)")
     p.add_argument("--no-arm", action="store_true",
@@ -149,7 +150,9 @@ def run_fly(args) -> int:
         say(f"{args.file}: {note}")
     say(f"{args.file}: {len(items)} items: " + ", ".join(it.name for it in items))
 
-    url = args.connect or f"udpin:127.0.0.1:{14540 + args.instance}"
+    from flightmath.hil import api_client_port
+
+    url = args.connect or f"udpin:127.0.0.1:{api_client_port(args.instance)}"
     try:
         conn = connect(url, source_system=255, source_component=190)
     except Exception as e:  # noqa: BLE001 - pymavlink raises many kinds

@@ -65,7 +65,8 @@ class VehicleModel:
         self.body.wxyz = tuple(state["quat"])
         for i, hub in enumerate(self.rotors):
             spin = 1.0 if i % 2 == 0 else -1.0  # 1, 3 turn one way, 2, 4 the other
-            self._angles[i] = (self._angles[i] + spin * rotors_radps[i] * dt * SPIN_VISUAL * 2 * math.pi) % (2 * math.pi)
+            turn = spin * rotors_radps[i] * dt * SPIN_VISUAL * 2 * math.pi
+            self._angles[i] = (self._angles[i] + turn) % (2 * math.pi)
             hub.wxyz = _rot_z(self._angles[i])
 
     def paths(self, trail: np.ndarray, ref: np.ndarray) -> None:

@@ -11,7 +11,10 @@ from pathlib import Path
 
 from flightmath.hil import sim_port
 
-INSTANCES = range(150, 255)  # other test files use low fixed instances
+# Single vehicles take instances 1 … 9: a client listens on 14540 + I as against PX4 SITL, and past 9 every
+# vehicle's API link sends to 14549 (PX4's rule). Fleets, whose clients speak first, take 150 … 254.
+INSTANCES = range(1, 10)
+FLEET_INSTANCES = range(150, 255)
 # Instances are reserved across processes (two pytest runs at once) with a lock file each, held until the
 # test that took it has ended (tests/conftest.py releases them).
 LOCK_DIR = Path(tempfile.gettempdir()) / "flightstack-test-instances"
@@ -44,7 +47,7 @@ def free_instances(n: int) -> int:
     """The first of n consecutive instances, all reserved for this test (a fleet)."""
     LOCK_DIR.mkdir(exist_ok=True)
     for _ in range(200):
-        first = random.randrange(INSTANCES.start, INSTANCES.stop - n)
+        first = random.randrange(FLEET_INSTANCES.start, FLEET_INSTANCES.stop - n)
         got = []
         for inst in range(first, first + n):
             if inst in _held:
@@ -64,7 +67,7 @@ def free_instances(n: int) -> int:
             return first
         for _, f in got:
             f.close()
-    raise RuntimeError(f"no {n} consecutive free instances in {INSTANCES}")
+    raise RuntimeError(f"no {n} consecutive free instances in {FLEET_INSTANCES}")
 
 
 def _ports_free(inst: int) -> bool:

@@ -19,7 +19,7 @@ from cli_process import START_S
 from pymavlink.dialects.v20 import common as M
 from sim_instances import free_instance, free_instances
 from test_gcs_browser import free_tcp_port, zenoh_client
-from test_mission_protocol import home_of, item, upload
+from test_mission_protocol import item, upload
 
 from flightmath import telemetry as schema
 from flightmath.geo import Home

@@ -198,7 +198,8 @@ class Vehicle:
 
     def __init__(self, spawn, tmp_path):
         self.instance = free_instance()
-        self.proc = spawn(["up", "--no-gcs", "--speed", "1", "--instance", self.instance, "--params", tmp_path / "params.json",
+        self.proc = spawn(["up", "--no-gcs", "--speed", "1", "--instance", self.instance,
+                           "--params", tmp_path / "params.json",
                            "--log-dir", tmp_path / "logs"])
         self.url = f"udpin:127.0.0.1:{14540 + self.instance}"
         with self.listen() as mav:

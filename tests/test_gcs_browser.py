@@ -14,7 +14,6 @@ import pytest
 import zenoh
 from playwright.sync_api import sync_playwright
 from pymavlink import mavutil
-from pymavlink.dialects.v20 import common as M
 from sim_instances import free_instance
 
 from flightmath import telemetry as schema

@@ -28,7 +28,8 @@ SEED = 3
 
 def lockstep_log(tmp_path, config: str, instance: int):
     log = tmp_path / f"{config}.log"
-    cmd = [sys.executable, "-m", "flightstack.cli", "up", "--no-gcs", "--speed", "0", "--hover", "2", "--duration", str(SECONDS),
+    cmd = [sys.executable, "-m", "flightstack.cli", "up", "--no-gcs", "--speed", "0", "--hover", "2",
+           "--duration", str(SECONDS),
            "--seed", str(SEED), "--config", config, "--instance", str(instance), "--log", str(log)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -78,7 +78,8 @@ def test_the_geofence_limits_what_a_mission_may_ask():
     assert parse_item(far, DEFAULT_HOME, fence_hor_m=100.0).result == M.MAV_MISSION_DENIED
     high = wire(0, M.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 60.0)
     assert parse_item(high, DEFAULT_HOME, fence_ver_m=50.0).result == M.MAV_MISSION_INVALID_PARAM7
-    items, bad = parse_mission([wire(0, M.MAV_CMD_NAV_WAYPOINT), wire(1, M.MAV_CMD_NAV_WAYPOINT, 150.0, 0.0, 5.0)], DEFAULT_HOME, fence_hor_m=100.0)
+    plan = [wire(0, M.MAV_CMD_NAV_WAYPOINT), wire(1, M.MAV_CMD_NAV_WAYPOINT, 150.0, 0.0, 5.0)]
+    items, bad = parse_mission(plan, DEFAULT_HOME, fence_hor_m=100.0)
     assert items is None and "item 0" not in bad.reason and "item 1" in bad.reason
 
 

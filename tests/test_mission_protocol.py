@@ -3,7 +3,6 @@ bad items, a lossy link, and a whole mission flown from take-off to the touchdow
 
 import math
 import socket
-import struct
 import threading
 import time
 

@@ -84,7 +84,8 @@ def client_session():
 def test_a_zenoh_client_on_the_default_endpoint_gets_the_vehicles_telemetry(spawn, tmp_path):
     instance = free_instance()
     sysid = 1 + instance
-    proc = spawn(["up", "--no-gcs", "--speed", "1", "--instance", instance, "--hover", "2", "--params", tmp_path / "p.json",
+    proc = spawn(["up", "--no-gcs", "--speed", "1", "--instance", instance, "--hover", "2",
+                  "--params", tmp_path / "p.json",
                   "--log-dir", tmp_path / "logs"])
     proc.wait_line("telemetry on zenoh")
     session = client_session()
