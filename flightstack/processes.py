@@ -269,7 +269,8 @@ def run_core(args) -> int:
             face.close()
         return _leave(session, _fail("core", f"cannot write the tick log: {e}"))
     print(f"core: each tick logged to {flog.path}", file=sys.stderr)
-    loop = CoreLoop(core, SimLink(args.instance, args.sim_host), args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face,
+    loop = CoreLoop(core, SimLink(args.instance, args.sim_host), args.exit_on_sim_loss, busy_poll=args.busy_poll,
+                    face=face,
                     flog=flog)
     telemetry = None
     if session is not None:
