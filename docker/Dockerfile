@@ -14,7 +14,9 @@ COPY gcs ./gcs
 RUN pip install . && rm -rf /src
 
 # Run as a user of its own; parameters and logs live in its home (a volume in compose).
-RUN useradd --create-home --uid 1000 flight
+# The data directory exists and is the user's before the volume is mounted on it (Docker copies the
+# image's ownership into a fresh named volume; a missing mount point would be root's).
+RUN useradd --create-home --uid 1000 flight && mkdir -p /home/flight/data && chown flight:flight /home/flight/data
 USER flight
 WORKDIR /home/flight
 ENV XDG_DATA_HOME=/home/flight/data

@@ -32,8 +32,8 @@ services:
     extra_hosts:
       - "host.docker.internal:host-gateway"  # the vehicle sends to QGroundControl (14550) and MAVSDK (14540) there
     ports:
-      - "18570:18570/udp"  # the GCS link: QGroundControl on the host speaks to it, and is answered
-      - "14580:14580/udp"  # the API link: MAVSDK / pymavlink on the host
+      - "127.0.0.1:18570:18570/udp"  # the GCS link: QGroundControl on the host speaks to it, and is answered
+      - "127.0.0.1:14580:14580/udp"  # the API link: MAVSDK / pymavlink on the host
     volumes:
       - core-data:/home/flight/data  # parameters and logs, per instance
 
@@ -63,8 +63,8 @@ services:
     extra_hosts:
       - "host.docker.internal:host-gateway"
     ports:
-      - "18571:18571/udp"
-      - "14581:14581/udp"
+      - "127.0.0.1:18571:18571/udp"
+      - "127.0.0.1:14581:14581/udp"
     volumes:
       - core-data:/home/flight/data
 

@@ -60,6 +60,13 @@ DATA_STREAMS = {
 NAMES_BY_ID = {v: k for k, v in MSG_IDS.items()}
 
 
+def _chunks(text: str, size: int) -> list[bytes]:
+    """The UTF-8 bytes in pieces of exactly `size` but the last: MAVLink ends a chunked text at its first
+    short chunk, so a piece may split a character; a receiver joins the bytes, then decodes."""
+    data = text.encode()
+    return [data[i:i + size] for i in range(0, len(data), size)]
+
+
 def param_wire_value(value, ptype: ParamType) -> float:
     """INT32 parameters travel bytewise in PARAM_VALUE's float field, as PX4 sends them."""
     if ptype is ParamType.INT32:
@@ -255,8 +262,7 @@ class MavlinkFace:
         (QGroundControl and MAVSDK join them again)."""
         if self.on_text is not None:
             self.on_text(self._t_us, text, severity)
-        data = text.encode()
-        chunks = [data[i:i + 50] for i in range(0, len(data), 50)] or [b""]
+        chunks = _chunks(text, 50) or [b""]
         if len(chunks) == 1:
             ident = 0
         else:
@@ -451,8 +457,10 @@ class MavlinkFace:
                 self.apply_settings()
             return M.MAV_RESULT_ACCEPTED, ""
         if c == M.MAV_CMD_MISSION_START:
-            first = int(p[0]) if math.isfinite(p[0]) else 0
-            if first > 0 and not commander.set_mission_current(first):
+            # param1, the first item, as PX4 reads it: a given one (≥ 0) is where the mission starts;
+            # resuming a paused mission is a mode change (DO_SET_MODE AUTO.MISSION), as MAVSDK does it.
+            first = int(p[0]) if math.isfinite(p[0]) and p[0] >= 0 else None
+            if first is not None and not commander.set_mission_current(first):
                 return M.MAV_RESULT_DENIED, f"mission start: no item {first}"
             return self._decided(commander.handle(SetMode(Mode.AUTO_MISSION)))
         if c == M.MAV_CMD_DO_SET_MISSION_CURRENT:
@@ -596,4 +604,5 @@ class MavlinkFace:
         s.takeoff_alt_m, s.cruise_speed_mps = v("MIS_TAKEOFF_ALT"), v("MPC_XY_CRUISE")
         s.land_speed_mps, s.rtl_alt_m = v("MPC_LAND_SPEED"), v("RTL_RETURN_ALT")
         s.rtl_min_dist_m = v("RTL_MIN_DIST")
+        s.acceptance_radius_m, s.altitude_radius_m = v("NAV_ACC_RAD"), v("NAV_MC_ALT_RAD")
         s.disarm_after_land_s = v("COM_DISARM_LAND")

@@ -50,7 +50,7 @@ class MissionTransfer:
         self.check, self.commit, self.say, self.clock = check, commit, say, clock
         self.items: list[WireItem] = []
         self._upload: _Upload | None = None
-        self._finished: tuple | None = None  # (link, peer, count, result) of the last upload
+        self._finished: tuple | None = None  # (link, peer, last seq, result) of the last upload
         self._download_until = 0.0
         self.retries = 0
 
@@ -84,6 +84,10 @@ class MissionTransfer:
                 self._ack(link, peer, M.MAV_MISSION_INVALID_SEQUENCE, mission_type)
         elif kind == "MISSION_ACK":
             self._download_until = 0.0  # the client has what it wanted
+            up = self._upload
+            if up is not None and up.link is link and up.peer == peer and msg.type != M.MAV_MISSION_ACCEPTED:
+                self._upload = None  # the uploading client gave up: so do we, and the old mission stays
+                self.say("mission upload cancelled by the sender; the old mission stays", M.MAV_SEVERITY_INFO)
         elif kind == "MISSION_CLEAR_ALL":
             if mission_type in (MISSION, M.MAV_MISSION_TYPE_ALL):
                 refused = self.commit([])
@@ -123,8 +127,8 @@ class MissionTransfer:
         up = self._upload
         if up is None or up.link is not link or up.peer != peer or mission_type != MISSION:
             done = self._finished
-            if done and done[0] is link and done[1] == peer and msg.seq == done[2] - 1:
-                self._ack(link, peer, done[3])  # our final ACK was lost: say it again
+            if done and done[0] is link and done[1] == peer and msg.seq == done[2]:
+                self._ack(link, peer, done[3])  # our final ACK (or refusal) was lost: say it again
             return
         if msg.seq != len(up.items):
             return  # a duplicate or an early item: the retry timer asks again for the one we need
@@ -132,7 +136,7 @@ class MissionTransfer:
         problem = self.check(item)
         if problem is not None:
             self._upload = None
-            self._finished = (link, peer, up.count, problem.result)
+            self._finished = (link, peer, msg.seq, problem.result)
             self._ack(link, peer, problem.result)
             self.say(f"mission refused: {problem.reason}", M.MAV_SEVERITY_WARNING)
             return
@@ -151,7 +155,7 @@ class MissionTransfer:
             self.items = list(items)
         else:
             self.say(f"mission refused: {refused.reason}", M.MAV_SEVERITY_WARNING)
-        self._finished = (link, peer, len(items), result)
+        self._finished = (link, peer, len(items) - 1, result)
         self._ack(link, peer, result)
         if refused is None:
             self.say(f"mission of {len(items)} items accepted" if items else "mission cleared", M.MAV_SEVERITY_INFO)

@@ -141,6 +141,7 @@ def _declare(g: GainSet) -> tuple[ParamDef, ...]:
         _real("RTL_RETURN_ALT", 30.0, 2.0, 150.0, "m", "altitude above home for the return"),
         _real("RTL_MIN_DIST", 10.0, 0.0, 1000.0, "m", "closer to home than this, return at the altitude flown"),
         _real("NAV_ACC_RAD", 2.0, 0.05, 50.0, "m", "waypoint acceptance radius"),
+        _real("NAV_MC_ALT_RAD", 0.8, 0.05, 10.0, "m", "waypoint acceptance altitude (vertical radius)"),
         _real("COM_DL_LOSS_T", 10.0, 1.0, 300.0, "s", "GCS heartbeat loss before the data-link failsafe"),
         _int("NAV_DLL_ACT", 0, 0, 3, "data-link loss action: 0 off, 1 hold, 2 return, 3 land"),
         _real("COM_OF_LOSS_T", 1.0, 0.1, 60.0, "s", "offboard setpoint loss before its failsafe"),

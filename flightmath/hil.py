@@ -43,6 +43,11 @@ def sim_port(instance: int) -> int:
     return SIM_PORT_BASE + instance
 
 
+# sysid 1 + I must fit MAVLink's byte, and the onboard link's client port 14030 + I must stay below the
+# onboard links' own 14280 + I.
+MAX_INSTANCE = 249
+
+
 def api_client_port(instance: int) -> int:
     """Where a vehicle's API link sends first: 14540 + I, and 14549 for every instance past 9, as PX4 does
     (14540 + 10 would be the GCS port 14550; further on, the API links' own 14580 + I)."""

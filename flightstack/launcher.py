@@ -16,7 +16,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from flightmath.hil import api_client_port, sim_port
+from flightmath.hil import MAX_INSTANCE, api_client_port, sim_port
 
 PLACEMENTS = ("auto", "same", "split", "split-spin", "none")
 STOP_GRACE_S = 3.0
@@ -166,14 +166,24 @@ class Launcher:
 
     def watch(self) -> int:
         """Until a child exits or a stop is asked for → exit code."""
+        finished: set[str] = set()
+        sims = {c.name for c in self.children if c.name.startswith("sitl")}
         while not self.stopping:
             for c in self.children:
                 code = c.proc.poll()
                 if code is not None:
-                    if c.name == "sitl" and code == 0:
-                        self.say("the simulator finished its run; stopping the core")
-                        self.stop_all()
-                        return 0
+                    if c.name.startswith("sitl") and code == 0:  # its --duration is over
+                        finished.add(c.name)
+                        if finished == sims:  # every simulator of the fleet: the run is over
+                            self.say("the simulator finished its run; stopping the rest")
+                            self.stop_all()
+                            return 0
+                        continue
+                    if c.name == "gcs":  # the page is not the flight: say so, and keep the vehicles flying
+                        self.say(f"the ground station (pid {c.proc.pid}) exited with code {code}; the vehicles "
+                                 f"fly on (start it again with `flightstack gcs`)")
+                        self.children.remove(c)
+                        break
                     self.say(f"{c.name} (pid {c.proc.pid}) exited with code {code}; stopping the rest")
                     self.stop_all()
                     return 1
@@ -182,17 +192,21 @@ class Launcher:
         return 0
 
     def stop_all(self) -> None:
-        for c in reversed(self.children):  # core first: the simulator must not see a core vanish mid-tick
-            p = c.proc
-            if p is None or p.poll() is not None:
-                continue
-            p.terminate()
-            try:
-                p.wait(STOP_GRACE_S)
-            except subprocess.TimeoutExpired:
-                self.say(f"{c.name} did not stop in {STOP_GRACE_S:.0f} s; killing it")
-                p.kill()
-                p.wait()
+        """Ground station and cores first, all at once, then the simulators: a simulator must not see its
+        core vanish mid-tick (it would report a stall)."""
+        first = [c for c in self.children if not c.name.startswith("sitl")]
+        for group in (first, [c for c in self.children if c.name.startswith("sitl")]):
+            running = [c for c in group if c.proc is not None and c.proc.poll() is None]
+            for c in running:
+                c.proc.terminate()
+            deadline = time.monotonic() + STOP_GRACE_S
+            for c in running:
+                try:
+                    c.proc.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    self.say(f"{c.name} did not stop in {STOP_GRACE_S:.0f} s; killing it")
+                    c.proc.kill()
+                    c.proc.wait()
 
 
 def check_up_args(args) -> str | None:
@@ -203,10 +217,11 @@ def check_up_args(args) -> str | None:
     from sitl.config import CONFIG_NAMES
     from sitl.disturbances import NAMED_PROFILES
 
-    if not 0 <= args.instance <= 255:
-        return f"--instance must be in 0 … 255, got {args.instance}"
-    if not 1 <= args.vehicles <= 256 - args.instance:
-        return f"--vehicles must be in 1 … {256 - args.instance} from instance {args.instance}, got {args.vehicles}"
+    if not 0 <= args.instance <= MAX_INSTANCE:
+        return f"--instance must be in 0 … {MAX_INSTANCE}, got {args.instance}"
+    if not 1 <= args.vehicles <= MAX_INSTANCE + 1 - args.instance:
+        return (f"--vehicles must be in 1 … {MAX_INSTANCE + 1 - args.instance} from instance {args.instance}, "
+                f"got {args.vehicles}")
     if args.vehicles > 1 and args.placement in ("same", "split", "split-spin"):
         return f"--placement {args.placement} pins one vehicle's pair; a fleet runs with --placement none (or auto)"
     if not (math.isfinite(args.speed) and args.speed >= 0):

@@ -153,8 +153,10 @@ def _fail(prog: str, text: str) -> int:
 
 
 def _check_common(args) -> str | None:
-    if not 0 <= args.instance <= 255:
-        return f"--instance must be in 0 … 255, got {args.instance}"
+    from flightmath.hil import MAX_INSTANCE
+
+    if not 0 <= args.instance <= MAX_INSTANCE:
+        return f"--instance must be in 0 … {MAX_INSTANCE}, got {args.instance}"
     if args.config not in CONFIG_NAMES:
         return f"unknown config {args.config!r}; choose one of {', '.join(CONFIG_NAMES)}"
     if args.cpu is not None and args.cpu not in os.sched_getaffinity(0):

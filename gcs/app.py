@@ -58,6 +58,7 @@ class GroundStation:
         self.waypoints: list[tuple[float, float, float]] = []  # added on the page: north, east, altitude (m)
         self.frames = 0
         self.panel_updates = 0
+        self.errors = 0
         self._running = True
         self._lock = threading.Lock()
         add_ground(self.server.scene)
@@ -81,7 +82,8 @@ class GroundStation:
             self.mission_button = gui.add_button("Start mission")
         self.arm_button.on_click(lambda _: self._do(lambda link: link.arm()))
         self.disarm_button.on_click(lambda _: self._do(lambda link: link.disarm()))
-        self.takeoff_button.on_click(lambda _: self._do(lambda link: link.takeoff(float(self.takeoff_alt.value))))
+        self.takeoff_button.on_click(lambda _: self._do(
+            lambda link: link.takeoff(float(self.takeoff_alt.value), self._home_altitude())))
         self.land_button.on_click(lambda _: self._do(lambda link: link.land()))
         self.rtl_button.on_click(lambda _: self._do(lambda link: link.mode("RTL")))
         self.hold_button.on_click(lambda _: self._do(lambda link: link.mode("HOLD")))
@@ -130,7 +132,16 @@ class GroundStation:
         with self._lock:
             self.selected = sysid
 
+    def _home_altitude(self) -> float | None:
+        snap = self.feed.snapshot(self.selected) if self.selected else None
+        home = ((snap or {}).get("status") or {}).get("home")
+        return float(home[2]) if home else None
+
     def _link(self, sysid: int) -> VehicleLink:
+        with self._lock:  # viser runs callbacks on a pool: two quick clicks must not make two links
+            return self._make_link(sysid)
+
+    def _make_link(self, sysid: int) -> VehicleLink:
         link = self.links.get(sysid)
         if link is None:
             host = self.vehicle_hosts.get(sysid, self.vehicle_hosts.get(None, "127.0.0.1"))
@@ -202,11 +213,17 @@ class GroundStation:
         last = time.monotonic()
         while self._running and (end is None or time.monotonic() < end):
             now = time.monotonic()
-            self.frame(now - last)
+            try:  # one bad frame must not take the page down (nor, under `up`, anything else)
+                self.frame(now - last)
+                if now >= next_panel:
+                    next_panel = now + PANEL_S
+                    self.panel()
+            except Exception as e:
+                self.errors += 1
+                if self.errors == 1 or self.errors % 100 == 0:
+                    print(f"gcs: drawing failed ({type(e).__name__}: {e}); {self.errors} so far", file=self.out,
+                          flush=True)
             last = now
-            if now >= next_panel:
-                next_panel = now + PANEL_S
-                self.panel()
             time.sleep(max(0.0, FRAME_S - (time.monotonic() - now)))
 
     def stop(self) -> None:

@@ -36,6 +36,7 @@ class VehicleLink:
         self.log: deque[str] = deque(maxlen=30)
         self.params: dict[str, tuple[float, int]] = {}  # name → (value, MAV_PARAM_TYPE), as the vehicle said
         self.param_count = 0
+        self._chunks: dict[int, list[str]] = {}
         self._jobs: queue.Queue = queue.Queue()
         self._running = True
         self._next_beat = 0.0
@@ -61,11 +62,12 @@ class VehicleLink:
     def disarm(self) -> None:
         self.command("disarm", M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
 
-    def takeoff(self, altitude_m: float) -> None:
-        # NAV_TAKEOFF's param7 is AMSL; NaN lets the vehicle use MIS_TAKEOFF_ALT — so set that parameter first.
-        self._jobs.put(("param", "MIS_TAKEOFF_ALT", float(altitude_m)))
+    def takeoff(self, altitude_m: float, home_amsl_m: float | None) -> None:
+        """NAV_TAKEOFF's param7 is AMSL: home's altitude plus the one asked for (without a home yet, NaN:
+        the vehicle's MIS_TAKEOFF_ALT). The parameter itself is left alone."""
+        alt = home_amsl_m + altitude_m if home_amsl_m is not None else math.nan
         self.command(f"take off to {altitude_m:g} m", M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan,
-                     math.nan, math.nan)
+                     math.nan, alt)
 
     def land(self) -> None:
         self.command("land", M.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
@@ -113,10 +115,22 @@ class VehicleLink:
         if m.get_srcSystem() != self.sysid:
             return
         if t == "STATUSTEXT":
-            self.say(f"vehicle: {m.text}")
+            text = self._join(m)
+            if text is not None:
+                self.say(f"vehicle: {text}")
         elif t == "PARAM_VALUE":
             self.params[m.param_id] = (m.param_value, m.param_type)
             self.param_count = m.param_count
+
+    def _join(self, m) -> str | None:
+        """A STATUSTEXT's text with its MAVLink 2 chunks (one id) joined; None until the last chunk. (pymavlink
+        has decoded each chunk already: a character split between two shows as U+FFFD.)"""
+        if not getattr(m, "id", 0):
+            return m.text
+        self._chunks.setdefault(m.id, []).append(m.text)
+        if len(m.text.encode("utf-8", errors="replace")) >= 50:
+            return None
+        return "".join(self._chunks.pop(m.id))
 
     def _drain(self) -> None:
         while (m := self.conn.recv_match(blocking=False)) is not None:

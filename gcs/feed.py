@@ -50,6 +50,13 @@ class VehicleFeed:
         self._trail_t = -1.0
 
 
+def _numbers(record: dict, name: str, n: int) -> list[float]:
+    v = record.get(name)
+    if not (isinstance(v, list) and len(v) == n and all(isinstance(c, (int, float)) for c in v)):
+        raise schema.SchemaError(f"{name} is not {n} numbers: {v!r}")
+    return v
+
+
 class Feed:
     def __init__(self, err=None):
         self.vehicles: dict[int, VehicleFeed] = {}
@@ -101,6 +108,7 @@ class Feed:
     def _record(self, v: VehicleFeed, topic: str, r: dict, received: float) -> None:
         t = float(r["t"])
         if topic == "state":
+            _numbers(r, "pos", 3), _numbers(r, "quat", 4)  # null (a non-finite value) cannot be drawn
             if t < v._last_t - 0.5:  # its clock went back: a new simulator
                 v.restart()
             v._last_t = t

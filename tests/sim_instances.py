@@ -12,9 +12,9 @@ from pathlib import Path
 from flightmath.hil import sim_port
 
 # Single vehicles take instances 1 … 9: a client listens on 14540 + I as against PX4 SITL, and past 9 every
-# vehicle's API link sends to 14549 (PX4's rule). Fleets, whose clients speak first, take 150 … 254.
+# vehicle's API link sends to 14549 (PX4's rule). Fleets, whose clients speak first, take 150 … 249.
 INSTANCES = range(1, 10)
-FLEET_INSTANCES = range(150, 255)
+FLEET_INSTANCES = range(150, 250)
 # Instances are reserved across processes (two pytest runs at once) with a lock file each, held until the
 # test that took it has ended (tests/conftest.py releases them).
 LOCK_DIR = Path(tempfile.gettempdir()) / "flightstack-test-instances"

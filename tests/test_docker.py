@@ -27,7 +27,8 @@ def test_the_compose_file_has_the_router_and_the_vehicle_services():
     assert router["mode"] == "router" and "tcp/0.0.0.0:7447" in router["listen"]["endpoints"]
     assert SERVICES["sitl"]["build"]["dockerfile"] == "docker/Dockerfile"
     published = {p for s in SERVICES.values() for p in s.get("ports", [])}
-    assert "127.0.0.1:8080:8080" in published and "18570:18570/udp" in published and "14580:14580/udp" in published
+    assert {"127.0.0.1:8080:8080", "127.0.0.1:18570:18570/udp", "127.0.0.1:14580:14580/udp"} <= published
+    assert all(p.startswith("127.0.0.1:") for p in published)  # nothing open to the LAN unless asked
 
 
 @pytest.mark.parametrize("name", sorted(FLIGHTSTACK))

@@ -169,3 +169,13 @@ def test_a_fleet_on_taken_ports_or_an_unreachable_router_starts_nothing():
     assert "pid" not in r.stdout
     r = run_up("--vehicles", 0, "--no-gcs")
     assert r.returncode == 2 and "--vehicles" in r.stderr
+
+
+def test_a_fleet_that_finishes_its_run_exits_0_and_leaves_no_process():
+    first = free_instances(2)
+    r = subprocess.run([sys.executable, "-m", "flightstack.cli", "up", "--vehicles", "2", "--instance", str(first),
+                        "--speed", "0", "--hover", "1", "--duration", "2", "--no-gcs"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "the simulator finished its run" in r.stdout
+    assert r.stderr.count("stopped at t = 2.000 s") == 2  # both simulators ran their whole run

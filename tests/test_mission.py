@@ -158,3 +158,70 @@ def test_clearing_the_mission_in_flight_holds():
     v, core = fly(c, 3.0, v, core)
     c.load_mission(())
     assert c.status.mode is Mode.AUTO_LOITER and c.mission.mission_state(False) == NO_MISSION
+
+
+class FakeLink:
+    """A link that keeps what the transfer sends (the messages themselves, encoded with pymavlink)."""
+
+    def __init__(self):
+        from flightmath.hil import new_mavlink
+
+        self.mav = new_mavlink(1, 1)
+        self.sent = []
+
+    def send(self, msg):
+        self.sent.append(msg)
+
+
+def client_msg(kind: str, **fields):
+    from flightmath.hil import new_mavlink
+
+    mav = new_mavlink(250, 190)
+    msg = getattr(mav, f"{kind.lower()}_encode")(**fields)
+    msg.pack(mav)  # sets the sender's ids and the frame, as a received message has them
+    return _received(msg)
+
+
+def _received(msg):
+    from flightmath.hil import new_mavlink
+
+    return new_mavlink(1, 1).parse_buffer(msg.get_msgbuf())[0]
+
+
+def test_a_lost_refusal_is_said_again_and_a_cancelled_upload_ends():
+    from flightcore.mission_transfer import MissionTransfer
+
+    clock = [0.0]
+    committed = []
+    def check(w):
+        parsed = parse_item(w, DEFAULT_HOME)
+        return parsed if isinstance(parsed, Rejection) else None
+
+    transfer = MissionTransfer(check, committed.append, lambda text, severity: None, clock=lambda: clock[0])
+    link = FakeLink()
+    bad = wire(1, M.MAV_CMD_NAV_WAYPOINT, z=-5.0)
+    good = wire(0, M.MAV_CMD_NAV_WAYPOINT)
+
+    def item_msg(w):
+        return client_msg("MISSION_ITEM_INT", target_system=1, target_component=1, seq=w.seq, frame=w.frame,
+                          command=w.command, current=0, autocontinue=1, param1=w.param1, param2=w.param2,
+                          param3=0.0, param4=w.param4, x=w.x, y=w.y, z=w.z)
+
+    transfer.handle(link, client_msg("MISSION_COUNT", target_system=1, target_component=1, count=3))
+    transfer.handle(link, item_msg(good))
+    transfer.handle(link, item_msg(bad))
+    acks = [m for m in link.sent if m.get_type() == "MISSION_ACK"]
+    assert [a.type for a in acks] == [M.MAV_MISSION_INVALID_PARAM7] and not committed
+    transfer.handle(link, item_msg(bad))  # the client never heard it, and sends item 1 again
+    acks = [m for m in link.sent if m.get_type() == "MISSION_ACK"]
+    assert [a.type for a in acks] == [M.MAV_MISSION_INVALID_PARAM7] * 2
+    # A client that gives up mid-upload (an error ACK) ends it at once: no more requests, the old mission stays.
+    transfer.handle(link, client_msg("MISSION_COUNT", target_system=1, target_component=1, count=3))
+    assert transfer.busy
+    transfer.handle(link, client_msg("MISSION_ACK", target_system=1, target_component=1,
+                                     type=M.MAV_MISSION_OPERATION_CANCELLED))
+    assert not transfer.busy
+    before = len(link.sent)
+    clock[0] += 1.0
+    transfer.service()
+    assert len(link.sent) == before and not committed

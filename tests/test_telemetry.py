@@ -125,8 +125,11 @@ def test_a_zenoh_client_on_the_default_endpoint_gets_the_vehicles_telemetry(spaw
     assert sp["active"] and sp["pos"][2] == pytest.approx(2.0, abs=1e-6) and abs(sp["error"][2]) < 0.1
     status = schema.decode_json(got["status"][-1][1])
     assert status["mode"] == "AUTO.LOITER" and status["armed"] and not status["landed"]
-    assert status["battery"]["percent"] <= 100 and 900 < status["tick_rate_hz"] < 1100
-    assert 0.8 < status["rtf"] < 1.2 and status["telemetry_dropped"] == 0
+    # The loop's own figures, not a speed check (the host decides the speed): ticks at about the
+    # simulator's pace, and a real-time factor that matches the tick rate.
+    assert status["battery"]["percent"] <= 100 and 100 < status["tick_rate_hz"] < 1500
+    assert status["rtf"] == pytest.approx(status["tick_rate_hz"] / 1000, rel=0.25)
+    assert status["telemetry_dropped"] == 0
     # Every 1 kHz sample, in batches: consecutive ticks with no gap, σ and the wrench in them.
     assert encodings["control/batch"] == f"{schema.BATCH_ENCODING};{schema.BATCH_SCHEMA}"
     ts, rows = zip(*(schema.decode_batch(p) for _, p in got["control/batch"]), strict=True)
