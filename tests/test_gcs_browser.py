@@ -43,7 +43,8 @@ def browser():
 
 
 def open_page(browser, url: str):
-    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    # small: chromium draws WebGL in software here, and every pixel costs CPU the vehicle needs
+    page = browser.new_page(viewport={"width": 1100, "height": 700})
     deadline = time.monotonic() + TIMEOUT_S
     while True:
         try:
