@@ -4,7 +4,7 @@
   and its download, wall-clock seconds (target: upload ≤ 1 s);
 * COMMAND_ACK latency: COMMAND_LONG sent → its COMMAND_ACK received, p50/p99/max (target ≤ 20 ms).
 
-    python bench/bench_mavlink.py [--instance 91] [--commands 300] [--uploads 3]
+    python bench/bench_mavlink.py [--instance 1] [--commands 300] [--uploads 3]
 """
 
 from __future__ import annotations
@@ -80,14 +80,16 @@ def ack_latencies(mav, n: int) -> np.ndarray:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--instance", type=int, default=91)
+    ap.add_argument("--instance", type=int, default=1)
     ap.add_argument("--commands", type=int, default=300)
     ap.add_argument("--uploads", type=int, default=3)
     args = ap.parse_args()
     proc = subprocess.Popen([sys.executable, "-m", "flightstack.cli", "up", "--no-gcs", "--speed", "1", "--instance",
                              str(args.instance)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + args.instance}", source_system=250)
+        from flightmath.hil import api_client_port
+
+        mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api_client_port(args.instance)}", source_system=250)
         if mav.wait_heartbeat(timeout=60) is None:
             raise RuntimeError("no vehicle")
         h = mav.recv_match(type="HOME_POSITION", blocking=True, timeout=10)

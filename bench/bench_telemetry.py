@@ -66,6 +66,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--instance", type=int, default=92)
     ap.add_argument("--port", type=int, default=8097)
+    ap.add_argument("--placement", default="auto", help="the vehicle's CPU placement (flightstack up --placement)")
     args = ap.parse_args()
     print(f"publisher: {tick_cost():.2f} µs per tick on the loop's side (in process, best case)")
     base = host_wake_baseline()
@@ -74,7 +75,7 @@ def main() -> None:
     from gcs.app import GroundStation
 
     proc = subprocess.Popen([sys.executable, "-m", "flightstack.cli", "up", "--no-gcs", "--speed", "1", "--hover",
-                             "2", "--instance", str(args.instance)], stdout=subprocess.DEVNULL,
+                             "2", "--instance", str(args.instance), "--placement", args.placement], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     station = GroundStation(port=args.port)
     try:
