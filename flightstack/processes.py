@@ -258,8 +258,11 @@ def run_core(args) -> int:
         try:
             tlog = new_tlog_path(log_dir)
             face = MavlinkFace(args.instance, core, params, home, args.mavlink_host, tlog, args.mavlink_remote)
-            print(f"core: MAVLink on udp {18570 + args.instance} → 14550 (GCS) and {14580 + args.instance} → "
-                  f"{14540 + args.instance} (API); GCS traffic logged to {tlog}", file=sys.stderr)
+            from flightmath.hil import api_client_port
+
+            i = args.instance
+            print(f"core: MAVLink on udp {18570 + i} → 14550 (GCS), {14580 + i} → {api_client_port(i)} (API) and "
+                  f"{14280 + i} → {14030 + i} (onboard); GCS traffic logged to {tlog}", file=sys.stderr)
         except OSError as e:
             return _leave(session, _fail("core", str(e)))
     try:  # the core's own 1 kHz log, every run, next to the .tlog and named as it is
