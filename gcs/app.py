@@ -26,6 +26,7 @@ from gcs.scene import VehicleModel, add_ground
 
 FRAME_S = 0.05  # scene at 20 Hz
 PANEL_S = 0.2  # HUD and plots at 5 Hz
+FORGET_S = 60.0  # a vehicle silent this long leaves the list and the scene (it comes back when it speaks)
 FAST_PLOT_S = 2.0  # the full-rate plots show the last 2 s
 RGB = ["#e6503c", "#3c78e6", "#28aa5a", "#c8961e"]
 
@@ -231,15 +232,21 @@ class GroundStation:
 
     def frame(self, dt: float) -> None:
         """The 3D scene of every vehicle."""
+        heard = set(self.feed.sysids(FORGET_S))
         for sysid in self.feed.sysids():
+            model = self.models.get(sysid)
+            if sysid not in heard and sysid != self.selected:
+                if model is not None:  # silent for a minute: out of the scene until it speaks again
+                    model.show(False)
+                continue
             pose = self.feed.pose(sysid)
             if pose is None:
                 continue
             state, rotors, age = pose
-            model = self.models.get(sysid)
             if model is None:
                 model = self.models[sysid] = VehicleModel(self.server.scene, sysid)
                 print(f"gcs: vehicle {sysid} seen", file=self.out, flush=True)
+            model.show(True)
             model.pose(state, rotors if age < STALE_S else [0.0] * 4, dt)
             if self.frames % 10 == 0:
                 snap = self.feed.snapshot(sysid)
@@ -260,7 +267,8 @@ class GroundStation:
         return (n, -e, -d)
 
     def panel(self) -> None:
-        sysids = self.feed.sysids()
+        # Listed: the vehicles heard from in the last minute, and the one shown (a lost one stays until then).
+        sysids = sorted(set(self.feed.sysids(FORGET_S)) | ({self.selected} if self.selected else set()))
         labels = [f"vehicle {s}" for s in sysids] or ["(none yet)"]
         if tuple(self.vehicle_menu.options) != tuple(labels):
             self.vehicle_menu.options = labels

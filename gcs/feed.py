@@ -145,9 +145,13 @@ class Feed:
 
     # --- the page's side ---------------------------------------------------------------------------
 
-    def sysids(self) -> list[int]:
+    def sysids(self, heard_within_s: float | None = None) -> list[int]:
+        """Every vehicle seen, or only those heard from in the last `heard_within_s` seconds."""
         with self.lock:
-            return sorted(self.vehicles)
+            if heard_within_s is None:
+                return sorted(self.vehicles)
+            now = time.monotonic()
+            return sorted(s for s, v in self.vehicles.items() if now - v.last_seen <= heard_within_s)
 
     def pose(self, sysid: int):
         """(state record, rotor speeds) for drawing the vehicle: cheap, for every frame."""

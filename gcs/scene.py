@@ -51,6 +51,12 @@ class VehicleModel:
         self._trail = self._ref = self._mission = None
         self._mission_key = None
         self._lost = False
+        self._visible = True
+
+    def show(self, visible: bool) -> None:
+        if visible != self._visible:
+            self._visible = visible
+            self.origin.visible = visible
 
     def place(self, offset_nwu) -> None:
         self.origin.position = tuple(float(c) for c in offset_nwu)
