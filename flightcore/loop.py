@@ -22,12 +22,14 @@ STATUS_PERIOD_S = 5.0  # wall-clock seconds between status lines (printed betwee
 class CoreLoop:
     def __init__(self, core: FlightCore, link: SimLink, exit_on_sim_loss: bool = False, out=None,
                  busy_poll: bool = False, status_period_s: float | None = STATUS_PERIOD_S, face=None,
-                 telemetry=None, flog=None):
+                 telemetry=None, flog=None, label: str = ""):
+        """`label` names the vehicle in the status lines (a fleet's lines interleave)."""
         self.core, self.link = core, link
         self.flog = flog  # flightcore.flightlog.FlightLog: a record after every tick, or None
         self.exit_on_sim_loss = exit_on_sim_loss
         self.busy_poll = busy_poll
         self.face = face
+        self.label = f"{label}  " if label else ""
         self.telemetry = telemetry
         self.status_period_s = status_period_s
         self._next_status = time.perf_counter() + (status_period_s or 0.0)
@@ -56,7 +58,7 @@ class CoreLoop:
         self._status_mark = (now, ticks)
         rate = (ticks - last_ticks) / (now - last_wall) if now > last_wall else 0.0
         text = f"{rate:.0f} ticks/s ({rate / 1000:.1f}× real time)" if rate else "—"
-        self.say(f"t = {t:8.2f} s  {'ARMED' if self.core.armed else 'disarmed'}  position NWU "
+        self.say(f"t = {t:8.2f} s  {self.label}{'ARMED' if self.core.armed else 'disarmed'}  position NWU "
                  f"({m[0]:6.2f}, {m[1]:6.2f}, {m[2]:6.2f}) m  {text}  overruns {self.stats.overruns}")
 
     def run(self) -> int:

@@ -275,8 +275,7 @@ def run_core(args) -> int:
         return _leave(session, _fail("core", f"cannot write the tick log: {e}"))
     print(f"core: each tick logged to {flog.path}", file=sys.stderr)
     loop = CoreLoop(core, SimLink(args.instance, args.sim_host), args.exit_on_sim_loss, busy_poll=args.busy_poll,
-                    face=face,
-                    flog=flog)
+                    face=face, flog=flog, label=f"sysid {1 + args.instance}")
     telemetry = None
     if session is not None:
         telemetry = loop.telemetry = start_telemetry(args, session, loop, face)
