@@ -74,9 +74,9 @@ def main() -> None:
           f"p99 {np.percentile(base, 99):.2f} ms, max {base.max():.2f} ms")
     from gcs.app import GroundStation
 
-    proc = subprocess.Popen([sys.executable, "-m", "flightstack.cli", "up", "--no-gcs", "--speed", "1", "--hover",
-                             "2", "--instance", str(args.instance), "--placement", args.placement], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    argv = [sys.executable, "-m", "flightstack.cli", "up", "--no-gcs", "--speed", "1", "--hover", "2",
+            "--instance", str(args.instance), "--placement", args.placement]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     station = GroundStation(port=args.port)
     try:
         sysid = 1 + args.instance

@@ -59,9 +59,6 @@ class MissionTransfer:
         """A transfer is going on: the caller should serve the links at every tick for a quick round trip."""
         return self._upload is not None or self.clock() < self._download_until
 
-    def replace(self, items: list[WireItem]) -> None:
-        self.items = list(items)
-
     # --- messages ---------------------------------------------------------------------------------
 
     def handle(self, link, msg) -> None:

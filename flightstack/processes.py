@@ -152,6 +152,18 @@ def _fail(prog: str, text: str) -> int:
     return 2
 
 
+def parse_home(text: str | None):
+    """--home LAT,LON,ALT → (Home, None), or (None, the reason); no --home: PX4's default home."""
+    from flightmath.geo import DEFAULT_HOME, Home
+
+    if text is None:
+        return DEFAULT_HOME, None
+    try:
+        return Home.parse(text), None
+    except ValueError as e:
+        return None, str(e)
+
+
 def _check_common(args) -> str | None:
     from flightmath.hil import MAX_INSTANCE
 
@@ -166,7 +178,6 @@ def _check_common(args) -> str | None:
 
 def run_sitl(args) -> int:
     from flightmath.airframe import Airframe
-    from flightmath.geo import DEFAULT_HOME, Home
     from sitl.config import plant_config
     from sitl.disturbances import named_profile
     from sitl.lockstep import LockstepServer, Shutdown
@@ -180,12 +191,9 @@ def run_sitl(args) -> int:
         err = f"unknown disturbance {args.disturbance!r}; choose one of {', '.join(NAMED_PROFILES)}"
     if err is None and args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         err = f"--duration must be > 0 s, got {args.duration}"
-    home = DEFAULT_HOME
-    if err is None and args.home is not None:
-        try:
-            home = Home.parse(args.home)
-        except ValueError as e:
-            err = str(e)
+    home = None
+    if err is None:
+        home, err = parse_home(args.home)
     if err:
         return _fail("sitl", err)
     pin_cpu(args.cpu)
@@ -221,14 +229,9 @@ def run_core(args) -> int:
         err = f"--hover altitude must be in (0, 500] m, got {args.hover}"
     if err is None:
         err = check_zenoh(args)
-    from flightmath.geo import DEFAULT_HOME, Home
-
-    home = DEFAULT_HOME
-    if err is None and args.home is not None:
-        try:
-            home = Home.parse(args.home)
-        except ValueError as e:
-            err = str(e)
+    home = None
+    if err is None:
+        home, err = parse_home(args.home)
     if err:
         return _fail("core", err)
     from flightcore.mavlink_face import MavlinkFace

@@ -134,8 +134,7 @@ class GroundStation:
             self.selected = sysid
 
     def _home_altitude(self) -> float | None:
-        snap = self.feed.snapshot(self.selected) if self.selected else None
-        home = ((snap or {}).get("status") or {}).get("home")
+        home = self.feed.status(self.selected).get("home")
         return float(home[2]) if home else None
 
     def _link(self, sysid: int) -> VehicleLink:
@@ -156,9 +155,7 @@ class GroundStation:
         action(self._link(sysid))
 
     def _set_controller(self) -> None:
-        snap = self.feed.snapshot(self.selected) if self.selected else None
-        names = (snap or {}).get("status", {}) or {}
-        names = names.get("controllers") or []
+        names = self.feed.status(self.selected).get("controllers") or []
         if self.controller_menu.value in names:
             self._do(lambda link: link.set_param("FS_CTRL", names.index(self.controller_menu.value)))
 
@@ -190,9 +187,7 @@ class GroundStation:
         self.wp_list.content = "no waypoints added"
 
     def _send_waypoints(self) -> None:
-        snap = self.feed.snapshot(self.selected) if self.selected else None
-        home = (snap or {}).get("status", {}) or {}
-        home = home.get("home")
+        home = self.feed.status(self.selected).get("home")
         if not self.waypoints or home is None:
             self._say("add waypoints first" if not self.waypoints else "no home position from the vehicle yet")
             return

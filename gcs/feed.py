@@ -161,6 +161,12 @@ class Feed:
                 return None
             return v.state, ((v.control or {}).get("rotors") or [0.0] * 4), time.monotonic() - v.last_seen
 
+    def status(self, sysid: int | None) -> dict:
+        """The latest status record of a vehicle ({} if none yet)."""
+        with self.lock:
+            v = self.vehicles.get(sysid)
+            return (v.status if v is not None else None) or {}
+
     def snapshot(self, sysid: int) -> dict | None:
         """Copies of what the page draws for one vehicle."""
         with self.lock:

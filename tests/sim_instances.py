@@ -21,25 +21,32 @@ LOCK_DIR = Path(tempfile.gettempdir()) / "flightstack-test-instances"
 _held: dict[int, object] = {}
 
 
+def _try_reserve(inst: int):
+    """The held lock file of `inst` if nobody else has it and its ports are free, else None."""
+    if inst in _held:
+        return None
+    f = open(LOCK_DIR / f"{inst}.lock", "a")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        return None
+    if not _ports_free(inst):
+        f.close()
+        return None
+    return f
+
+
 def free_instance() -> int:
-    """An instance reserved for this test whose port nobody listens on."""
+    """An instance reserved for this test whose ports nobody holds."""
     LOCK_DIR.mkdir(exist_ok=True)
     start = random.randrange(len(INSTANCES))
     for i in range(len(INSTANCES)):
         inst = INSTANCES[(start + i) % len(INSTANCES)]
-        if inst in _held:
-            continue
-        f = open(LOCK_DIR / f"{inst}.lock", "a")
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            f.close()
-            continue
-        if not _ports_free(inst):
-            f.close()
-            continue
-        _held[inst] = f
-        return inst
+        f = _try_reserve(inst)
+        if f is not None:
+            _held[inst] = f
+            return inst
     raise RuntimeError(f"no free simulator instance in {INSTANCES}")
 
 
@@ -50,16 +57,8 @@ def free_instances(n: int) -> int:
         first = random.randrange(FLEET_INSTANCES.start, FLEET_INSTANCES.stop - n)
         got = []
         for inst in range(first, first + n):
-            if inst in _held:
-                break
-            f = open(LOCK_DIR / f"{inst}.lock", "a")
-            try:
-                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                f.close()
-                break
-            if not _ports_free(inst):
-                f.close()
+            f = _try_reserve(inst)
+            if f is None:
                 break
             got.append((inst, f))
         if len(got) == n:

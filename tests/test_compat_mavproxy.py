@@ -11,7 +11,6 @@ number is expected: "required argument is not a float"), so modes are set as its
 
 import math
 import re
-import socket
 import subprocess
 import sys
 import threading
@@ -24,26 +23,6 @@ from sim_instances import free_instance
 from flightcore.params import BY_NAME, PARAMS
 
 TIMEOUT_S = 20.0
-
-
-def udp_free(port: int) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("0.0.0.0", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
-
-
-def compat_instance() -> int:
-    """A reserved instance whose vehicle ports and client port (14540 + I, where MAVProxy binds) are free."""
-    for _ in range(30):
-        inst = free_instance()
-        if all(udp_free(p) for p in (14540 + inst, 14580 + inst, 18570 + inst)):
-            return inst
-    raise RuntimeError("no instance with free UDP ports")
 
 
 class MavProxy:
@@ -135,7 +114,7 @@ class Observer:
 
 
 def start(spawn, tmp_path):
-    inst = compat_instance()
+    inst = free_instance()  # its ports, the client port 14540 + I too, are free
     vehicle = spawn(["up", "--no-gcs", "--speed", "1", "--instance", inst, "--params", tmp_path / "params.json",
                      "--log-dir", tmp_path / "logs"])
     vehicle.wait_line("core: connected to the simulator")

@@ -11,7 +11,6 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -207,28 +206,8 @@ finally:
 '''
 
 
-def udp_free(port: int) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("0.0.0.0", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
-
-
-def compat_instance() -> int:
-    """A reserved instance whose vehicle ports and client port (14540 + I, where MAVSDK binds) are all free."""
-    for _ in range(30):
-        inst = free_instance()
-        if all(udp_free(p) for p in (14540 + inst, 14580 + inst, 18570 + inst)):
-            return inst
-    raise RuntimeError("no instance with free UDP ports")
-
-
 def start_vehicle(spawn, tmp_path):
-    inst = compat_instance()
+    inst = free_instance()  # its ports, the client port 14540 + I too, are free
     proc = spawn(["up", "--no-gcs", "--speed", "1", "--instance", inst, "--params", tmp_path / "params.json",
                   "--log-dir", tmp_path / "logs"])
     proc.wait_line("core: connected to the simulator")

@@ -5,7 +5,6 @@ Several helpers block without a timeout (motors_armed_wait, motors_disarmed_wait
 thread with a deadline here, so that a vehicle that never answers fails the test instead of hanging it.
 """
 
-import socket
 import threading
 import time
 
@@ -16,25 +15,6 @@ from sim_instances import free_instance
 from flightcore.params import BY_NAME
 
 TIMEOUT_S = 20.0
-
-
-def udp_free(port: int) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("0.0.0.0", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
-
-
-def compat_instance() -> int:
-    for _ in range(30):
-        inst = free_instance()
-        if all(udp_free(p) for p in (14540 + inst, 14580 + inst, 18570 + inst)):
-            return inst
-    raise RuntimeError("no instance with free UDP ports")
 
 
 def within(timeout: float, fn, *args):
@@ -68,7 +48,7 @@ def heartbeat_mode(mav, mode: str, timeout: float = 10.0):
 
 
 def test_mavutil_helpers_fly_a_px4(spawn, tmp_path):
-    inst = compat_instance()
+    inst = free_instance()  # its ports, the client port 14540 + I too, are free
     vehicle = spawn(["up", "--no-gcs", "--speed", "1", "--instance", inst, "--params", tmp_path / "params.json",
                      "--log-dir", tmp_path / "logs"])
     mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + inst}", source_system=250)
