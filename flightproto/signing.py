@@ -13,8 +13,8 @@ key moves between PX4 and flightstack as a file: 52 bytes, little-endian —
 
 PX4's older unversioned record (the key and the timestamp alone, 40 bytes) is read too. An all-zero key with a
 zero timestamp is PX4's "signing disabled" record: `load_key` gives None for it, as for a missing file. Anything
-else is a `SigningKeyError` naming the file and what is wrong: a broken key file must not silently turn signing
-off. The file is written atomically (a temporary file in the same directory, fsync, rename) with mode 0600.
+else is a `SigningKeyError` (an OSError and a ValueError) naming the file and what is wrong: a broken key file
+must not silently turn signing off. The file is written atomically (a temporary file in the same directory, fsync, rename) with mode 0600.
 """
 
 from __future__ import annotations
@@ -36,8 +36,9 @@ RECORD_BYTES = _RECORD.size + 4
 LEGACY_BYTES = KEY_BYTES + 8
 
 
-class SigningKeyError(ValueError):
-    """A key file that exists but holds no valid record (or a key of the wrong length to save)."""
+class SigningKeyError(OSError, ValueError):
+    """A key file that exists but cannot be read or holds no valid record (or a key of the wrong length to save).
+    An OSError too, so that a process that reports unusable files at start-up reports this one the same way."""
 
 
 def key_path(instance: int) -> Path:

@@ -12,14 +12,16 @@ time throughout — the mission protocol's clock too — so nothing here waits o
 
 from __future__ import annotations
 
-from collections import deque
+import tempfile
+from collections import Counter, deque
+from pathlib import Path
 
 from pymavlink.dialects.v20 import common as M
 
 from flightcore.control.controllers.presets import GAIN_SETS
 from flightcore.io.loop import FACE_DIVISOR
 from flightcore.io.mavlink.face import MavlinkFace
-from flightcore.io.mavlink.link import MAX_DATAGRAMS, Link
+from flightcore.io.mavlink.link import MAX_DATAGRAMS, Link  # noqa: F401  (MAX_DATAGRAMS: for the tests)
 from flightcore.nav.commander import Commander
 from flightcore.nav.settings import FlightSettings
 from flightcore.params.store import ParamStore
@@ -36,25 +38,37 @@ from sitl.model.vehicle import SimVehicle
 TIMEOUT_S = 30.0  # of simulated time
 
 
+PENDING_MAX = 4096  # datagrams waiting for one client, as a socket buffer holds them; more are dropped
+
+
 class MemoryLink(Link):
-    """A vehicle link whose datagrams go through queues: `inbox` (bytes, sender) in, `outbox` (bytes, to) out."""
+    """A vehicle link whose datagrams go through queues: `inbox` (bytes, sender) in, `outbox` (bytes, to) out.
+    Only datagrams for an address a client listens at (`listeners`) are queued, at most PENDING_MAX each: as with
+    UDP, what is sent where nobody listens, or to a client that does not read, is lost."""
 
     def __init__(self, ports, system_id: int):
         super().__init__(ports.name, ("default", ports.remote), system_id, streams=ports.streams)
         self.inbox: deque[tuple[bytes, tuple]] = deque()
         self.outbox: deque[tuple[bytes, tuple]] = deque()
+        self.listeners: set[tuple] = set()
+        self.pending: Counter[tuple] = Counter()  # datagrams in the outbox per address
         self.drained = 0  # datagrams taken from the inbox
+        self.lost = 0  # datagrams for a listener whose queue was full
 
-    def receive(self) -> list:
-        out = []
-        for _ in range(min(MAX_DATAGRAMS, len(self.inbox))):  # the UDP link's bound per call
-            data, addr = self.inbox.popleft()
-            self.drained += 1
-            out += self.accept(data, addr)
-        return out
+    def _next_datagram(self):
+        if not self.inbox:
+            return None
+        self.drained += 1
+        return self.inbox.popleft()
 
-    def _transmit(self, data: bytes) -> None:
-        self.outbox.append((data, self.remote))
+    def _transmit(self, data: bytes, addr) -> None:
+        if addr not in self.listeners:
+            return
+        if self.pending[addr] >= PENDING_MAX:
+            self.lost += 1
+            return
+        self.pending[addr] += 1
+        self.outbox.append((data, addr))
 
 
 class _Wire:
@@ -73,12 +87,31 @@ class Client:
 
     def __init__(self, vehicle: InProcessVehicle, link: MemoryLink, source_system: int, addr: tuple):
         self.vehicle, self.link, self.addr = vehicle, link, addr
+        link.listeners.add(addr)
         self.mav = M.MAVLink(_Wire(link, addr), srcSystem=source_system, srcComponent=190)
         self._parser = new_mavlink(source_system, 190)
         self.inbox: deque = deque()  # parsed, not yet read
         self.last: dict[str, object] = {}  # the latest message of each type, as mavutil's `messages`
         self._texts = Joiner()
         self.target_system = vehicle.sysid
+        self.refused = 0  # frames whose signature this client's key does not verify
+
+    def setup_signing(self, secret_key: bytes, sign_outgoing: bool = True, allow_unsigned_callback=None,
+                      initial_timestamp: int | None = None, link_id: int = 0) -> None:
+        """As mavutil's `setup_signing`: sign what this client sends, and check what it hears (the timestamp
+        from the wall clock, as mavutil takes it)."""
+        from flightcore.io.mavlink.signing import wall_timestamp
+
+        stamp = wall_timestamp() if initial_timestamp is None else initial_timestamp
+        for mav in (self.mav, self._parser):
+            mav.signing.secret_key, mav.signing.link_id = bytes(secret_key), link_id
+            mav.signing.timestamp, mav.signing.allow_unsigned_callback = stamp, allow_unsigned_callback
+        self.mav.signing.sign_outgoing = sign_outgoing
+
+    def disable_signing(self) -> None:
+        """As mavutil's `disable_signing`."""
+        for mav in (self.mav, self._parser):
+            mav.signing.secret_key, mav.signing.sign_outgoing, mav.signing.allow_unsigned_callback = None, False, None
 
     def raw(self, data: bytes, addr: tuple | None = None) -> None:
         """A datagram of any bytes, from this client (or from `addr`)."""
@@ -93,9 +126,13 @@ class Client:
                 keep.append((data, to))
                 continue
             for msg in self._parser.parse_buffer(data) or ():
-                assert msg.get_type() != "BAD_DATA", f"the vehicle sent a bad frame: {data!r}"
+                if msg.get_type() == "BAD_DATA" and msg.reason == "Invalid signature":
+                    self.refused += 1  # signed with a key this client does not hold (now): dropped, as mavutil does
+                    continue
+                assert msg.get_type() != "BAD_DATA", f"the vehicle sent a bad frame: {data!r} ({msg.reason})"
                 self.inbox.append(msg)
         self.link.outbox.extend(keep)
+        self.link.pending[self.addr] = 0
 
     def recv(self, types=None, predicate=lambda m: True, timeout_s: float = TIMEOUT_S):
         """The next message of `types` (a name or a list; None: any) that satisfies `predicate`, flying the vehicle
@@ -172,16 +209,24 @@ class InProcessVehicle:
     loop does for one simulator tick (flightcore.io.loop.CoreLoop): tick, answer, report events, serve the face."""
 
     def __init__(self, instance: int = 0, params_path=None, controller: str = "ntsmc", config: str = "realistic",
-                 seed: int = 1, home=DEFAULT_HOME):
+                 seed: int = 1, home=DEFAULT_HOME, signing_key=None, tlog_path=None, tlog_max_bytes=None):
+        """`signing_key`: the signing key file (default: one of this vehicle's own, absent at first);
+        `tlog_path`: a .tlog of the GCS link's traffic (at most `tlog_max_bytes`), or None for none."""
         self.instance, self.sysid, self.home = instance, sysid(instance), home
+        self.signing_key = Path(signing_key) if signing_key is not None else \
+            Path(tempfile.mkdtemp(prefix="vehicle-")) / "signing.key"
         airframe = Airframe()
         self.params = ParamStore(params_path, config)
         self.commander = Commander(FlightSettings.from_params(self.params.get), airframe=airframe)
         self.core = FlightCore(controller, GAIN_SETS[config], airframe, self.commander,
                                thrust_reversible=config == "paper")
         self.links = {p.name: MemoryLink(p, self.sysid) for p in mavlink_links(instance)}
+        if tlog_path is not None:
+            from flightcore.io.mavlink.tlog import MAX_BYTES, Tlog
+
+            self.links["gcs"].tlog = Tlog(tlog_path, tlog_max_bytes or MAX_BYTES)
         self.face = MavlinkFace(instance, self.core, self.params, home, links=list(self.links.values()),
-                                clock=lambda: self.t_us * 1e-6)
+                                clock=lambda: self.t_us * 1e-6, signing_key=self.signing_key)
         self.sim = SimVehicle(airframe, plant_config(config), DisturbanceProfile(), seed=seed)
         self.said: list[str] = []  # what the commander said, in order
         self.record = None

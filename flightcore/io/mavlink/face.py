@@ -15,7 +15,9 @@ the links heard (a GCS heartbeat, an offboard setpoint, a command) and sends wha
     missions.py    the mission transfer protocol, MISSION_SET_CURRENT, MISSION_ITEM_REACHED / _CURRENT
     setpoints.py   SET_POSITION_TARGET_* → offboard setpoints
     streams.py     rates and the telemetry messages
-    link.py        framing, UDP, .tlog
+    link.py        framing, who may speak, UDP; peers.py the peers each link serves
+    signing.py     MAVLink 2 signing (the key: flightproto.signing), SETUP_SIGNING
+    textlimit.py   the STATUSTEXT rate limit; tlog.py the .tlog, capped
 """
 
 from __future__ import annotations
@@ -28,20 +30,25 @@ from pymavlink.dialects.v20 import common as M
 
 from flightcore.io.mavlink import ftp
 from flightcore.io.mavlink.commands import Commands
-from flightcore.io.mavlink.link import Link, Tlog, UdpLink
+from flightcore.io.mavlink.link import Link, UdpLink
 from flightcore.io.mavlink.missions import Missions
 from flightcore.io.mavlink.parameters import Parameters
 from flightcore.io.mavlink.router import Router, Target
 from flightcore.io.mavlink.setpoints import Setpoints
+from flightcore.io.mavlink.signing import MAV_SIGN_CFG_DEFAULT, Signing
 from flightcore.io.mavlink.streams import Streams
+from flightcore.io.mavlink.textlimit import TextLimiter
+from flightcore.io.mavlink.tlog import MAX_BYTES, Tlog
 from flightcore.nav.commander import SetMode
 from flightcore.params.store import ParamStore
 from flightmath.geo import Home
 from flightproto import statustext
 from flightproto.modes import mode_from_custom
 from flightproto.ports import mavlink_links, sysid
+from flightproto.signing import key_path
 from flightproto.statustext import Severity
 
+DATA_LINK_LINKS = ("gcs", "api")  # where a GCS heartbeat keeps the data link alive (not onboard: docs/mavlink.md)
 MISSION_KINDS = ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST_LIST", "MISSION_REQUEST",
                  "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_CLEAR_ALL")
 
@@ -49,14 +56,17 @@ MISSION_KINDS = ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_R
 class MavlinkFace:
     def __init__(self, instance: int, core, params: ParamStore, home: Home, host: str = "127.0.0.1",
                  tlog_path=None, remote: str = "127.0.0.1", links: list[Link] | None = None,
-                 clock: Callable[[], float] = time.monotonic):
-        """`host`: the address the links bind to; `remote`: where they send until someone speaks to them;
-        `tlog_path`: where the GCS link's traffic is logged (.tlog), or None for no log; `links`: links of
-        one's own instead of PX4's three UDP ones, `clock`: the mission protocol's (tests)."""
+                 clock: Callable[[], float] = time.monotonic, signing_key=None, tlog_max_bytes: int = MAX_BYTES):
+        """`host`: the address the links bind to; `remote`: where they always send (and to whoever speaks);
+        `tlog_path`: where the GCS link's traffic is logged (.tlog, at most `tlog_max_bytes`), or None for no log;
+        `links`: links of one's own instead of PX4's three UDP ones; `clock`: the mission protocol's and the peer
+        tables' (tests); `signing_key`: the key file (default flightproto.signing.key_path(instance)).
+        A key file that cannot be used raises flightproto.signing.SigningKeyError, an OSError."""
         self.sysid = sysid(instance)
         self.core, self.commander, self.params, self.origin = core, core.commander, params, home
+        self.signing = Signing(key_path(instance) if signing_key is None else signing_key, self._sign_cfg)
         if links is None:
-            tlog = Tlog(tlog_path) if tlog_path is not None else None
+            tlog = Tlog(tlog_path, tlog_max_bytes) if tlog_path is not None else None
             links = []
             try:
                 for ports in mavlink_links(instance):
@@ -66,6 +76,12 @@ class MavlinkFace:
                     link.close()
                 raise
         self.links = links
+        for link_id, link in enumerate(links):
+            link.clock = clock
+            self.signing.attach(link, link_id)
+        self._first_link = 0  # where the next service starts reading (round robin)
+        self.texts = TextLimiter()
+        self._tlog_full_said = False
         self.record = None  # the last tick's record (flightcore.tick.TickRecord)
         self._t_us = 0
         self._text_id = 0
@@ -91,6 +107,7 @@ class MavlinkFace:
         r.add("MISSION_SET_CURRENT", self.missions.set_current_msg)
         r.add(MISSION_KINDS, self.missions.handle)
         r.add("FILE_TRANSFER_PROTOCOL", ftp.refuse, Target.SYSTEM)
+        r.add("SETUP_SIGNING", self._setup_signing)
 
     def close(self) -> None:
         for link in self.links:
@@ -98,16 +115,24 @@ class MavlinkFace:
 
     # --- between ticks ----------------------------------------------------------------------------
 
-    def service(self, record) -> None:
-        """Between two ticks: hear the links, answer, and send what is due, as of the tick `record`."""
+    def service(self, record, deadline_ns: int | None = None) -> None:
+        """Between two ticks: hear the links, answer, and send what is due, as of the tick `record`.
+        `deadline_ns` (time.perf_counter_ns): no link takes a further datagram once it has passed (each takes at
+        least one); the links are read starting with the next one each service (round robin), so a flooded
+        link takes the budget from no other for good. What is left waits in the sockets for the next service."""
         t_us = record.t_us
         if t_us < self._t_us:  # a restarted simulator: the streams start again (the commander restarted too)
             self.streams.restart()
         self._t_us, self.record = t_us, record
-        for link in self.links:
-            for msg in link.receive():
+        links = self.links
+        n = len(links)
+        first, self._first_link = self._first_link, (self._first_link + 1) % n if n else 0
+        for i in range(n):
+            link = links[(first + i) % n]
+            for msg in link.receive(deadline_ns):
                 self.router.dispatch(link, msg)
         self.missions.service()
+        self._say_tlog_full()
         if self.commander.home != self._home_said:  # a new home is told at once, as PX4 does
             self._home_said = self.commander.home
             self.broadcast("HOME_POSITION")
@@ -141,7 +166,17 @@ class MavlinkFace:
 
     def statustext(self, text: str, severity: int = Severity.INFO) -> None:
         """A text longer than STATUSTEXT's 50 bytes goes in chunks with one id, as MAVLink 2 defines them
-        (QGroundControl and MAVSDK join them again)."""
+        (QGroundControl and MAVSDK join them again). At most a burst of 20 texts and then 10 a second of simulated
+        time (textlimit.py); EMERGENCY, ALERT and CRITICAL always go. What was held back is counted and said once,
+        before the next text that goes out."""
+        if severity > Severity.CRITICAL and not self.texts.allow(self._t_us):
+            return
+        held = self.texts.take_pending()
+        if held:
+            self._text(f"{held} status text{'s' if held > 1 else ''} suppressed", Severity.WARNING)
+        self._text(text, severity)
+
+    def _text(self, text: str, severity: int) -> None:
         if self.on_text is not None:
             self.on_text(self._t_us, text, int(severity))
         pieces = statustext.chunks(text)
@@ -155,8 +190,29 @@ class MavlinkFace:
     # --- the face's own handlers ---------------------------------------------------------------------
 
     def _heartbeat(self, link, msg) -> None:
-        if msg.type == M.MAV_TYPE_GCS:
+        """Only a ground station's heartbeat on the GCS and API links keeps the data link alive (PX4 counts a
+        MAV_TYPE_GCS heartbeat on any of its links); where signing is required, only a signed one."""
+        if (msg.type == M.MAV_TYPE_GCS and link.name in DATA_LINK_LINKS
+                and (msg.get_signed() or not self.signing.required(link))):
             self.commander.gcs_heartbeat(self._t_us)
+
+    def _setup_signing(self, link, msg) -> None:
+        accepted, text = self.signing.setup(link, msg, self.commander.armed)
+        self.statustext(text, Severity.NOTICE if accepted else Severity.WARNING)
+
+    def _sign_cfg(self) -> int:
+        """MAV_SIGN_CFG (docs/mavlink.md, "Signing"), or its default where the store does not declare it."""
+        try:
+            return int(self.params.get("MAV_SIGN_CFG"))
+        except KeyError:
+            return MAV_SIGN_CFG_DEFAULT
+
+    def _say_tlog_full(self) -> None:
+        tlog = next((link.tlog for link in self.links if link.tlog is not None), None)
+        if tlog is not None and tlog.full and not self._tlog_full_said:
+            self._tlog_full_said = True
+            self.statustext(f".tlog full at {tlog.max_bytes / 2**20:.0f} MiB: GCS traffic no longer logged",
+                            Severity.WARNING)
 
     def _request_data_stream(self, link, msg) -> None:
         self.streams.request_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
@@ -180,6 +236,7 @@ class MavlinkFace:
         vehicle_status, which needs no MAVLink)."""
         c = self.commander
         gcs_age = None if c.gcs_heard_s is None else self._t_us * 1e-6 - c.gcs_heard_s
-        return {"links": {link.name: {"peer": f"{link.remote[0]}:{link.remote[1]}", "received": link.received,
-                                      "bad_frames": link.bad_frames} for link in self.links},
-                "gcs_heartbeat_age_s": gcs_age, "data_link_lost": "data link lost" in c.failsafes}
+        tlog = next((link.tlog for link in self.links if link.tlog is not None), None)
+        return {"links": {link.name: link.status() for link in self.links},
+                "gcs_heartbeat_age_s": gcs_age, "data_link_lost": "data link lost" in c.failsafes,
+                "texts_suppressed": self.texts.suppressed, "tlog_dropped": tlog.dropped if tlog else 0}

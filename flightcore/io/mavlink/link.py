@@ -1,90 +1,136 @@
-"""One MAVLink link of the vehicle: it sends to a default address until someone speaks MAVLink to it, then
-answers whoever did last. `Link` is the framing (parse a datagram, pack and number what goes out, the .tlog);
-`UdpLink` puts it on a non-blocking UDP socket (PX4's ports, flightproto.ports) that the core drains between
-ticks. Tests put the same framing on memory (tests/vehicle_harness.py)."""
+"""One MAVLink link of the vehicle. `Link` is the framing and who may speak: parse each datagram on its own, drop
+what must not be obeyed (bad frames; frames that fail signing where it is required, flightcore.io.mavlink.signing;
+frames that claim the vehicle's own sysid), and send each frame, packed and numbered once, to every peer the link
+serves (flightcore.io.mavlink.peers: its default remote always, and up to 8 recent senders). `UdpLink` puts it
+on a non-blocking UDP socket (PX4's ports, flightproto.ports) that the core drains between ticks; tests put the
+same framing on memory (tests/vehicle_harness.py).
+
+The budget hook: `receive(deadline_ns)` stops taking datagrams once `time.perf_counter_ns()` passes the deadline
+(at least one is always taken, so a deadline set too tight starves no link); what is left stays in the socket's
+buffer for the next service, and what overflows that buffer is dropped by the kernel, as on any UDP link.
+"""
 
 from __future__ import annotations
 
 import socket
-import struct
 import time
+from collections.abc import Callable
 
+from flightcore.io.mavlink.peers import Peers
+from flightcore.io.mavlink.tlog import Tlog  # noqa: F401  (where the face and older callers took it from)
 from flightproto.ports import LinkPorts
 from flightproto.simlink import new_mavlink
 
-
-class Tlog:
-    """The .tlog format pymavlink's mavlogdump and MAVProxy read: each frame preceded by the wall-clock time
-    of its passing as a big-endian uint64 of microseconds. Buffered; flushed about once a second."""
-
-    def __init__(self, path):
-        self.path = path
-        self._f = open(path, "ab", buffering=1 << 16)
-        self._last_flush = time.monotonic()
-
-    def write(self, frame: bytes) -> None:
-        self._f.write(struct.pack(">Q", int(time.time() * 1e6)) + frame)
-        now = time.monotonic()
-        if now - self._last_flush > 1.0:
-            self._f.flush()
-            self._last_flush = now
-
-    def close(self) -> None:
-        if not self._f.closed:
-            self._f.close()
-
-
-MAX_DATAGRAMS = 32  # per link and call
+MAX_DATAGRAMS = 32  # per link and call, whatever the deadline
+_INVALID_SIGNATURE = "Invalid signature"  # pymavlink's reason for a frame its signing refused
 
 
 class Link:
-    """The framing of one link, whatever carries its datagrams (`_transmit`, and `receive` in a subclass)."""
+    """The framing of one link, whatever carries its datagrams (`_next_datagram` and `_transmit` in a subclass)."""
 
     def __init__(self, name: str, remote: tuple[str, int], system_id: int, tlog: Tlog | None = None,
-                 streams: bool = True):
-        """`streams`: whether periodic telemetry goes out on this link (else only heartbeats and answers)."""
+                 streams: bool = True, clock: Callable[[], float] = time.monotonic):
+        """`remote`: the default address, always served; `streams`: whether periodic telemetry goes out on this
+        link (else only heartbeats and answers); `clock`: the peer table's (seconds)."""
         self.name = name
         self.streams = streams
         self.tlog = tlog
         self.remote = remote
-        self.mav = new_mavlink(system_id, 1)  # packs what we send (and numbers it)
+        self.peers = Peers(remote, clock)
+        self.signing = None  # flightcore.io.mavlink.signing.Signing, once attached
+        self.mav = new_mavlink(system_id, 1)  # packs what we send (and numbers and signs it)
         self._system_id = system_id
-        self._parser = new_mavlink(system_id, 1)
-        self.received = 0
+        self.parser = self._new_parser()
+        self.received = 0  # valid frames (right CRC), before the checks below
         self.bad_frames = 0
+        self.signing_rejected = 0  # unsigned, badly signed or replayed where signing is required
+        self.own_sysid = 0  # frames claiming the vehicle's own sysid
+
+    @property
+    def clock(self) -> Callable[[], float]:
+        return self.peers.clock
+
+    @clock.setter
+    def clock(self, clock: Callable[[], float]) -> None:
+        self.peers.clock = clock
+
+    def _new_parser(self):
+        if self.signing is not None:
+            return self.signing.new_parser(self, self._system_id)
+        return new_mavlink(self._system_id, 1)
+
+    def reset_parser(self) -> None:
+        self.parser = self._new_parser()
 
     def accept(self, data: bytes, addr) -> list:
-        """The messages of one received datagram (bad frames counted, not raised); a sender of good MAVLink
-        becomes the peer — garbage cannot steal the link."""
+        """The messages of one received datagram that may be obeyed; the rest counted, never raised. A sender of
+        such a message becomes a peer (where signing is required, only by a signed one): garbage, forgeries and
+        allow-listed unsigned heartbeats cannot take a place in the peer table."""
         if self.tlog is not None:
             self.tlog.write(data)
         out = []
-        for msg in self._parser.parse_buffer(data) or ():
+        peer = False
+        signed_only = self.signing is not None and self.signing.required(self)
+        for msg in self.parser.parse_buffer(data) or ():
             if msg.get_type() == "BAD_DATA":
-                self.bad_frames += 1
-            else:
-                self.received += 1
-                out.append(msg)
-        if out:
-            self.remote = addr
-        if self._parser.buf_len():
+                if msg.reason == _INVALID_SIGNATURE:
+                    self.received += 1
+                    self.signing_rejected += 1
+                else:
+                    self.bad_frames += 1
+                continue
+            self.received += 1
+            if msg.get_srcSystem() == self._system_id:  # another "us": a spoof or a loop, never obeyed
+                self.own_sysid += 1
+                continue
+            out.append(msg)
+            peer = peer or not signed_only or msg.get_signed()
+        if peer:
+            self.peers.heard(addr)
+        if self.parser.buf_len():
             # A frame cut off at the end of a datagram never continues in the next one (UDP keeps
             # boundaries): drop it, or it would swallow the next sender's good frame.
             self.bad_frames += 1
-            self._parser = new_mavlink(self._system_id, 1)
+            self.reset_parser()
         return out
 
     def send(self, msg) -> None:
+        """Pack (number, sign) once; to every peer of the link."""
         data = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         if self.tlog is not None:
             self.tlog.write(data)
-        self._transmit(data)
+        for addr in self.peers.targets():
+            self._transmit(data, addr)
 
-    def receive(self) -> list:
+    def receive(self, deadline_ns: int | None = None) -> list:
+        """The messages of the datagrams waiting, each parsed on its own: at most MAX_DATAGRAMS, and none more
+        once `time.perf_counter_ns()` is past `deadline_ns` (after the first)."""
+        if self.signing is not None:
+            self.signing.stamp(self)
+        out = []
+        for n in range(MAX_DATAGRAMS):
+            if n and deadline_ns is not None and time.perf_counter_ns() >= deadline_ns:
+                break
+            datagram = self._next_datagram()
+            if datagram is None:
+                break
+            out += self.accept(*datagram)
+        return out
+
+    def status(self) -> dict:
+        """What link_status reports of this link."""
+        return {"peer": _address(self.peers.last), "peers": [_address(a) for a in self.peers.targets()],
+                "received": self.received, "bad_frames": self.bad_frames,
+                "signing_rejected": self.signing_rejected, "own_sysid": self.own_sysid,
+                "peers_refused": self.peers.refused,
+                "signing": "required" if self.signing is not None and self.signing.required(self) else
+                ("on" if self.signing is not None and self.signing.active else "off")}
+
+    def _next_datagram(self) -> tuple[bytes, tuple] | None:
         raise NotImplementedError
 
-    def _transmit(self, data: bytes) -> None:
+    def _transmit(self, data: bytes, addr) -> None:
         raise NotImplementedError
 
     def close(self) -> None:
@@ -92,10 +138,14 @@ class Link:
             self.tlog.close()
 
 
+def _address(addr) -> str:
+    return f"{addr[0]}:{addr[1]}"
+
+
 class UdpLink(Link):
     def __init__(self, ports: LinkPorts, system_id: int, host: str = "127.0.0.1", remote_host: str = "127.0.0.1",
                  tlog: Tlog | None = None):
-        """Binds `host`:ports.local; sends to `remote_host`:ports.remote until a peer speaks."""
+        """Binds `host`:ports.local; sends to `remote_host`:ports.remote always, and to whoever speaks."""
         super().__init__(ports.name, (remote_host, ports.remote), system_id, tlog, ports.streams)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -106,25 +156,18 @@ class UdpLink(Link):
         self.sock.setblocking(False)
         self.local_port = ports.local
 
-    def receive(self) -> list:
-        """The messages of up to MAX_DATAGRAMS waiting datagrams, each parsed on its own. The bound keeps a
-        flood from starving the ticks: the rest waits in the socket's buffer, and what overflows it is dropped
-        by the kernel, as on any UDP link."""
-        out = []
-        for _ in range(MAX_DATAGRAMS):
-            try:
-                data, addr = self.sock.recvfrom(65536)
-            except BlockingIOError:
-                return out
-            except OSError:  # e.g. ICMP port unreachable from an earlier send: nothing to read
-                return out
-            out += self.accept(data, addr)
-        return out
-
-    def _transmit(self, data: bytes) -> None:
+    def _next_datagram(self) -> tuple[bytes, tuple] | None:
         try:
-            self.sock.sendto(data, self.remote)
-        except OSError:  # nobody listening yet: UDP telemetry is fire-and-forget
+            return self.sock.recvfrom(65536)
+        except BlockingIOError:
+            return None
+        except OSError:  # e.g. ICMP port unreachable from an earlier send: nothing to read
+            return None
+
+    def _transmit(self, data: bytes, addr) -> None:
+        try:
+            self.sock.sendto(data, addr)
+        except OSError:  # nobody listening there (yet): UDP telemetry is fire-and-forget
             pass
 
     def close(self) -> None:
