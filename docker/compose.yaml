@@ -1,6 +1,8 @@
 # flightstack in containers: a zenoh router and one vehicle (sitl + core) with the ground station.
+#   python3 docker/make_credentials.py                 # once: the zenoh users and passwords, in docker/secrets/
 #   docker compose -f docker/compose.yaml up --build
 # then open http://127.0.0.1:8080. A second vehicle: add --profile fleet (see docker/README.md).
+# Every zenoh session logs in to the router, and only a vehicle may publish under its own keys (zenoh.json5).
 name: flightstack
 
 x-flightstack: &flightstack
@@ -13,8 +15,9 @@ services:
     command: ["-c", "/etc/zenoh/zenoh.json5"]
     volumes:
       - ./zenoh.json5:/etc/zenoh/zenoh.json5:ro
+    secrets: [zenoh-users]  # /run/secrets/zenoh-users: the users and passwords it accepts
     ports:
-      - "127.0.0.1:7447:7447"  # zenoh clients on the host (e.g. a user's script) reach every vehicle here
+      - "127.0.0.1:7447:7447"  # zenoh clients on the host log in here (secrets/viewer.json5) and read every vehicle
 
   sitl:
     <<: *flightstack
@@ -29,6 +32,9 @@ services:
     command: ["core", "--instance", "0", "--sim-host", "sitl",
               "--mavlink-host", "0.0.0.0", "--mavlink-remote", "host.docker.internal",
               "--zenoh-mode", "client", "--zenoh-connect", "tcp/zenoh:7447"]
+    environment:
+      FLIGHTSTACK_ZENOH_CONFIG: /run/secrets/zenoh-vehicle-1  # logs in as vehicle-1: publishes flightstack/1/**
+    secrets: [zenoh-vehicle-1]
     extra_hosts:
       - "host.docker.internal:host-gateway"  # the vehicle sends to QGroundControl (14550) and MAVSDK (14540) there
     ports:
@@ -43,6 +49,9 @@ services:
     command: ["gcs", "--host", "0.0.0.0", "--port", "8080", "--select", "1",
               "--mavlink-host", "core", "--mavlink-host", "2=core-1",
               "--zenoh-mode", "client", "--zenoh-connect", "tcp/zenoh:7447"]
+    environment:
+      FLIGHTSTACK_ZENOH_CONFIG: /run/secrets/zenoh-gcs  # logs in as gcs: reads every vehicle, publishes nothing
+    secrets: [zenoh-gcs]
     ports:
       - "127.0.0.1:8080:8080"  # the page, on the host's loopback only
 
@@ -60,6 +69,9 @@ services:
     command: ["core", "--instance", "1", "--sim-host", "sitl-1", "--home", "47.397742,8.545660,488",
               "--mavlink-host", "0.0.0.0", "--mavlink-remote", "host.docker.internal",
               "--zenoh-mode", "client", "--zenoh-connect", "tcp/zenoh:7447"]
+    environment:
+      FLIGHTSTACK_ZENOH_CONFIG: /run/secrets/zenoh-vehicle-2  # sysid 2: publishes flightstack/2/**
+    secrets: [zenoh-vehicle-2]
     extra_hosts:
       - "host.docker.internal:host-gateway"
     ports:
@@ -70,3 +82,14 @@ services:
 
 volumes:
   core-data:
+
+# Written by docker/make_credentials.py (docker/README.md, "Credentials"); each service sees only its own.
+secrets:
+  zenoh-users:
+    file: ./secrets/users
+  zenoh-vehicle-1:
+    file: ./secrets/vehicle-1.json5
+  zenoh-vehicle-2:
+    file: ./secrets/vehicle-2.json5
+  zenoh-gcs:
+    file: ./secrets/gcs.json5

@@ -1,16 +1,27 @@
 """zenoh sessions of the vehicles and their viewers: how a peer meshes on loopback with no router, or joins
-one across machines (docs/telemetry.md, "Sessions"). Kept apart from the schema (flightproto.telemetry),
-so that a reader of records needs no zenoh.
+one across machines, with credentials where the router asks for them (docs/telemetry.md, "Sessions" and
+"zenoh: authenticated deployment"). Kept apart from the schema (flightproto.telemetry), so that a reader of
+records needs no zenoh.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import threading
+from pathlib import Path
 
 import zenoh
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+# A zenoh config file (JSON5) every session starts from: credentials (transport/auth/usrpwd), TLS, anything
+# else of zenoh's; the command line's mode, endpoints and scouting are set over it. docker/compose.yaml
+# points each service at its own secret with it.
+CONFIG_ENV = "FLIGHTSTACK_ZENOH_CONFIG"
+# A client gives up opening after this long: a router that refuses the credentials closes each attempt
+# without a word, and a client waiting forever would hang its process at start. The router's port is
+# already known to take connections (flightproto.process.check_zenoh), so an attempt takes milliseconds.
+CLIENT_OPEN_TIMEOUT_S = 2.0
 
 
 def session_settings(connect=(), listen=(), mode: str = "peer", default: bool = True) -> list[tuple[str, str]]:
@@ -34,20 +45,55 @@ def session_settings(connect=(), listen=(), mode: str = "peer", default: bool = 
     else:
         listens = [*([DEFAULT_ENDPOINT] if default else []), "tcp/127.0.0.1:0", *listen]
         connects = [*([DEFAULT_ENDPOINT] if default else []), *connect]
+    # a peer waits for its endpoints in the background; a client cannot work without its router: it fails
+    timeout_ms, give_up = ("-1", "false") if mode == "peer" else (str(int(CLIENT_OPEN_TIMEOUT_S * 1000)), "true")
     out = [("mode", json.dumps(mode)), ("scouting/multicast/enabled", "false"), ("scouting/delay", "0"),
-           ("connect/endpoints", json.dumps(connects)), ("connect/timeout_ms", "-1"),
-           ("connect/exit_on_failure", "false"), ("connect/retry", retry)]
+           ("connect/endpoints", json.dumps(connects)), ("connect/timeout_ms", timeout_ms),
+           ("connect/exit_on_failure", give_up), ("connect/retry", retry)]
     if listens:
         out += [("listen/endpoints", json.dumps(listens)), ("listen/timeout_ms", "-1"),
                 ("listen/exit_on_failure", "false"), ("listen/retry", retry)]
     return out
 
 
-def open_session(connect=(), listen=(), mode: str = "peer", default: bool = True):
-    config = zenoh.Config()
+class SessionError(Exception):
+    """A session that cannot open, said in words a user can act on."""
+
+
+def base_config(config_file: str | os.PathLike | None = None):
+    """The zenoh config a session starts from: `config_file`, else the file $FLIGHTSTACK_ZENOH_CONFIG names,
+    else zenoh's defaults. Read as JSON5 text whatever the file's name (a compose secret has no extension)."""
+    path = config_file or os.environ.get(CONFIG_ENV)
+    if not path:
+        return zenoh.Config()
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise SessionError(f"cannot read the zenoh config file {path} ({e.strerror or e})") from None
+    try:
+        return zenoh.Config.from_json5(text)
+    except Exception as e:  # zenoh's ZError: a JSON5 syntax error or a key zenoh does not know
+        raise SessionError(f"the zenoh config file {path} is not a zenoh config: {e}") from None
+
+
+def open_session(connect=(), listen=(), mode: str = "peer", default: bool = True,
+                 config_file: str | os.PathLike | None = None):
+    """A zenoh session with `session_settings` over `base_config(config_file)`. SessionError if the config
+    file is bad, or if a client's router does not take it (wrong or missing credentials, most likely)."""
+    path = config_file or os.environ.get(CONFIG_ENV)
+    config = base_config(path)
     for k, v in session_settings(connect, listen, mode, default):
         config.insert_json5(k, v)
-    return zenoh.open(config)
+    try:
+        return zenoh.open(config)
+    except Exception as e:  # zenoh's ZError
+        if mode != "client":
+            raise
+        given = f"check the credentials in {path}" if path else f"give them in a file named by ${CONFIG_ENV}"
+        raise SessionError(
+            f"the zenoh router at {', '.join(connect)} did not take this session within {CLIENT_OPEN_TIMEOUT_S:g} s "
+            f"(a router that requires a user and password refuses wrong or missing ones in silence: {given}; "
+            f"zenoh: {e})") from None
 
 
 def close_session(session, timeout_s: float = 0.5) -> bool:

@@ -1,6 +1,7 @@
 """docker/ checked without an engine: the compose file parses, names real services wired as docker/README.md
-says (through the router, each core's link ports published as flightproto.ports has them), and every flightstack
-command it runs exists and accepts its arguments."""
+says (through the router, each core's link ports published as flightproto.ports has them, each zenoh session
+logged in as the user the router's rules expect), and every flightstack command it runs exists and accepts its
+arguments. What the router's authentication and rules do is tests/process/test_zenoh_auth.py."""
 
 import json
 import re
@@ -10,8 +11,10 @@ from pathlib import Path
 
 import pytest
 import yaml
+import zenoh
 
-from flightproto.ports import api_port, gcs_port
+from flightproto.ports import api_port, gcs_port, sysid
+from flightproto.zenoh_session import CONFIG_ENV
 from flightstack.cli import build_parser
 
 DOCKER = Path(__file__).resolve().parents[2] / "docker"
@@ -25,8 +28,9 @@ def test_the_compose_file_has_the_router_and_the_vehicle_services():
     assert SERVICES["zenoh"]["image"].startswith("eclipse/zenoh")
     mounted = {v.split(":")[0] for v in SERVICES["zenoh"]["volumes"]}
     assert "./zenoh.json5" in mounted
-    router = json.loads((DOCKER / "zenoh.json5").read_text())
-    assert router["mode"] == "router" and "tcp/0.0.0.0:7447" in router["listen"]["endpoints"]
+    router = zenoh.Config.from_file(str(DOCKER / "zenoh.json5"))  # zenoh's own parser: JSON5, keys it knows
+    assert json.loads(router.get_json("mode")) == "router"
+    assert "tcp/0.0.0.0:7447" in json.loads(router.get_json("listen/endpoints"))
     assert SERVICES["sitl"]["build"]["dockerfile"] == "docker/Dockerfile"
     published = {p for s in SERVICES.values() for p in s.get("ports", [])}
     assert "127.0.0.1:8080:8080" in published
@@ -40,6 +44,53 @@ def test_each_core_publishes_its_own_gcs_and_api_link_ports():
         instance = build_parser().parse_args([str(c) for c in s["command"]]).instance
         want = {f"127.0.0.1:{p}:{p}/udp" for p in (gcs_port(instance), api_port(instance))}
         assert set(s["ports"]) == want, name
+
+
+def router_rules() -> dict[str, set[str]]:
+    """{username: the key expressions the router lets it publish} from docker/zenoh.json5's access control."""
+    acl = json.loads(zenoh.Config.from_file(str(DOCKER / "zenoh.json5")).get_json("access_control"))
+    rules = {r["id"]: r for r in acl["rules"]}
+    subjects = {s["id"]: s for s in acl["subjects"]}
+    out: dict[str, set[str]] = {}
+    for policy in acl["policies"]:
+        for rule in (rules[r] for r in policy["rules"]):
+            if rule["permission"] == "allow" and "ingress" in rule["flows"] and "put" in rule["messages"]:
+                for subject in (subjects[s] for s in policy["subjects"]):
+                    for user in subject.get("usernames") or ["*"]:
+                        out.setdefault(user, set()).update(rule["key_exprs"])
+    return out
+
+
+def session_user(name: str) -> str:
+    """The zenoh user a service logs in as: the secret its FLIGHTSTACK_ZENOH_CONFIG names, written by
+    docker/make_credentials.py as secrets/<user>.json5."""
+    service = FLIGHTSTACK[name]
+    secret = service["environment"][CONFIG_ENV].removeprefix("/run/secrets/")
+    assert secret in service["secrets"], name  # the file it is pointed at is mounted
+    path = COMPOSE["secrets"][secret]["file"]
+    assert path.startswith("./secrets/") and path.endswith(".json5"), path
+    return path.removeprefix("./secrets/").removesuffix(".json5")
+
+
+def test_the_router_requires_a_login_and_each_session_logs_in_as_the_user_its_rules_expect():
+    router = zenoh.Config.from_file(str(DOCKER / "zenoh.json5"))
+    users_file = json.loads(router.get_json("transport/auth/usrpwd/dictionary_file"))
+    assert users_file.startswith("/run/secrets/")
+    assert users_file.removeprefix("/run/secrets/") in SERVICES["zenoh"]["secrets"]
+    assert COMPOSE["secrets"][users_file.removeprefix("/run/secrets/")]["file"] == "./secrets/users"
+    acl = json.loads(router.get_json("access_control"))
+    assert acl["enabled"] is True and acl["default_permission"] == "deny"
+    publishers = router_rules()
+    assert "*" not in publishers  # nobody may publish just for having logged in
+    for name, service in FLIGHTSTACK.items():
+        command = [str(c) for c in service["command"]]
+        if command[0] == "core":  # a vehicle publishes exactly its own keys
+            vehicle = sysid(build_parser().parse_args(command).instance)
+            assert session_user(name) == f"vehicle-{vehicle}", name
+            assert publishers[f"vehicle-{vehicle}"] == {f"flightstack/{vehicle}/**"}, name
+        elif command[0] == "gcs":  # the ground station only reads
+            assert session_user(name) == "gcs" and "gcs" not in publishers
+    assert (DOCKER / "make_credentials.py").is_file() and "/secrets/" in (DOCKER / ".gitignore").read_text()
 
 
 @pytest.mark.parametrize("name", sorted(FLIGHTSTACK))
