@@ -155,6 +155,7 @@ def test_unsigned_heartbeats_are_heard_but_keep_no_data_link_alive(keyed):
         keyed.run(0.1)
     assert keyed.links["gcs"].signing_rejected == 0  # heard, not dropped
     assert keyed.commander.gcs_heard_s == heard
+    assert rogue.drain() == []  # and no place among the link's peers: the vehicle sends it nothing
     assert keyed.face.link_status()["data_link_lost"]
 
 

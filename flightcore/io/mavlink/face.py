@@ -168,7 +168,7 @@ class MavlinkFace:
         """A text longer than STATUSTEXT's 50 bytes goes in chunks with one id, as MAVLink 2 defines them
         (QGroundControl and MAVSDK join them again). At most a burst of 20 texts and then 10 a second of simulated
         time (textlimit.py); EMERGENCY, ALERT and CRITICAL always go. What was held back is counted and said once,
-        before the next text that goes out."""
+        before the next text that goes out while the bucket has room for both."""
         if severity > Severity.CRITICAL and not self.texts.allow(self._t_us):
             return
         held = self.texts.take_pending()

@@ -1,6 +1,6 @@
 """A token bucket for STATUSTEXT, on simulated time: a burst of BURST texts, then RATE_HZ. A flood of refused
 commands (each explained in a text) must not turn into a flood of texts on every link; what is held back is
-counted, and the face says how many once texts flow again. PX4 bounds its texts the same way in effect: its
+counted, and the face says how many once texts flow again (the count takes a token too). PX4 bounds its texts the same way in effect: its
 mavlink_log queue holds a few messages and the STATUSTEXT stream drains it at a bounded rate."""
 
 from __future__ import annotations
@@ -32,6 +32,10 @@ class TextLimiter:
         return False
 
     def take_pending(self) -> int:
-        """How many were suppressed since the last call (to be said once)."""
+        """How many were suppressed since the count was last said, if a token is left to say it now (taken);
+        else 0 and the count waits: while a flood goes on, saying the count must not double the rate."""
+        if not self.pending or self.tokens < 1.0:
+            return 0
+        self.tokens -= 1.0
         n, self.pending = self.pending, 0
         return n
