@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -33,6 +34,8 @@ LOCAL_FRAMES = frozenset({M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_ENU, M.MAV_FR
                           M.MAV_FRAME_LOCAL_FRD, M.MAV_FRAME_LOCAL_FLU})
 KNOWN_FRAMES = frozenset(M.enums["MAV_FRAME"]) - {max(M.enums["MAV_FRAME"])}  # without the _ENUM_END entry
 DO_JUMP = M.MAV_CMD_DO_JUMP
+FLOAT32_MAX = 3.4028234663852886e38  # param1 … param4 and z travel as float32
+MAX_ITEMS = 65535  # MISSION_COUNT's count is a uint16
 PLAN_VERSION, MISSION_VERSION = 1, 2
 
 
@@ -86,21 +89,31 @@ def x_y_as_float(frame: int, x: int, y: int) -> tuple[float, float]:
 
 def x_y_as_int(frame: int, x: float, y: float, where: str) -> tuple[int, int]:
     """param5/param6 (x/y) as MISSION_ITEM_INT carries them; ValueError (saying `where`) when they cannot."""
-    for name, v in (("param5 (x)", x), ("param6 (y)", y)):
+    return _x_y(frame, x, y, lambda name: where)
+
+
+def _x_y(frame: int, x: float, y: float, at: Callable[[str], str]) -> tuple[int, int]:
+    """x_y_as_int, each fault said at `at("param5")` / `at("param6")`."""
+    global_frame = frame in GLOBAL_FRAMES
+    labels = ("latitude", "longitude") if global_frame else ("param5 (x)", "param6 (y)")
+    for field_name, label, v in (("param5", labels[0], x), ("param6", labels[1], y)):
         if not math.isfinite(v):
-            raise ValueError(f"{where}: {name} is {v}, a number is needed")
-    if frame in GLOBAL_FRAMES:
+            raise ValueError(f"{at(field_name)}: expected a finite {label}, got {v}")
+    if global_frame:
         if not -90.0 <= x <= 90.0:
-            raise ValueError(f"{where}: latitude {x} is outside −90 … 90")
+            raise ValueError(f"{at('param5')}: latitude {x} is outside −90 … 90")
         if not -180.0 <= y <= 180.0:
-            raise ValueError(f"{where}: longitude {y} is outside −180 … 180")
+            raise ValueError(f"{at('param6')}: longitude {y} is outside −180 … 180")
         return round(x * 1e7), round(y * 1e7)
+    for field_name, label, v, scale in (("param5", labels[0], x, 1e4), ("param6", labels[1], y, 1e4)):
+        if frame in LOCAL_FRAMES and abs(v * scale) >= 2**31:
+            raise ValueError(f"{at(field_name)}: {label} = {v} m is beyond ±{2**31 / scale:.0f} m, what "
+                             "MISSION_ITEM_INT carries (metres × 1e4 in an int32)")
+        if frame not in LOCAL_FRAMES and (v != int(v) or abs(v) >= 2**31):
+            raise ValueError(f"{at(field_name)}: {label} = {v} must be a whole number for frame "
+                             f"{frame_name(frame)} (MISSION_ITEM_INT carries it as an int32)")
     if frame in LOCAL_FRAMES:
         return round(x * 1e4), round(y * 1e4)
-    for name, v in (("param5 (x)", x), ("param6 (y)", y)):
-        if v != int(v) or abs(v) >= 2**31:
-            raise ValueError(f"{where}: {name} = {v} must be a whole number for frame "
-                             f"{frame_name(frame)} (MISSION_ITEM_INT carries it as an int32)")
     return int(x), int(y)
 
 
@@ -109,35 +122,48 @@ def frame_name(frame: int) -> str:
     return entry.name.removeprefix("MAV_FRAME_") if entry else str(frame)
 
 
-def _item(where: str, command, frame, params, autocontinue) -> MissionItem:
-    """Validate one item's values (already numbers or NaN) and build it."""
+def _item(at: Callable[[str], str], command, frame, params, autocontinue) -> MissionItem:
+    """Validate one item's values (already numbers or NaN) and build it; `at(field)` says where a field is
+    ("command", "frame", "param1" … "param7")."""
     if isinstance(command, bool) or not isinstance(command, int) or not 0 <= command <= 65535:
-        raise ValueError(f"{where}: command {command!r} is not a MAV_CMD number (0 … 65535)")
+        raise ValueError(f"{at('command')}: expected a MAV_CMD number (0 … 65535), got {command!r}")
     if isinstance(frame, bool) or not isinstance(frame, int) or frame not in KNOWN_FRAMES:
-        raise ValueError(f"{where}: frame {frame!r} is not a MAV_FRAME")
+        raise ValueError(f"{at('frame')}: expected a MAV_FRAME number, got {frame!r}")
     p = [float(v) for v in params]
     for i in range(4):
-        if math.isinf(p[i]):
-            raise ValueError(f"{where}: param{i + 1} is {p[i]}")  # NaN is MAVLink's "unset"; infinity is not
+        if math.isinf(p[i]):  # NaN is MAVLink's "unset"; infinity is not
+            raise ValueError(f"{at(f'param{i + 1}')}: expected a finite number or NaN, got {p[i]}")
+    for i in (0, 1, 2, 3, 6):
+        if math.isfinite(p[i]) and abs(p[i]) > FLOAT32_MAX:
+            raise ValueError(f"{at(f'param{i + 1}')}: {p[i]:g} is beyond what MISSION_ITEM_INT's float32 "
+                             f"carries (±{FLOAT32_MAX:.4g})")
     if frame in GLOBAL_FRAMES or frame in LOCAL_FRAMES:
-        x, y = x_y_as_int(frame, p[4], p[5], where)
+        x, y = _x_y(frame, p[4], p[5], at)
     else:  # no position: unset parameters are zero
-        x, y = x_y_as_int(frame, 0.0 if math.isnan(p[4]) else p[4], 0.0 if math.isnan(p[5]) else p[5], where)
+        x, y = _x_y(frame, 0.0 if math.isnan(p[4]) else p[4], 0.0 if math.isnan(p[5]) else p[5], at)
         if math.isnan(p[6]):
             p[6] = 0.0
     if not math.isfinite(p[6]):
-        raise ValueError(f"{where}: param7 (z, altitude) is {p[6]}, a number is needed")
+        raise ValueError(f"{at('param7')}: expected a finite altitude (z), got {p[6]}")
     return MissionItem(command, frame, p[0], p[1], p[2], p[3], x, y, p[6], bool(autocontinue))
 
 
 # --- .plan (JSON) -------------------------------------------------------------------------------------------
+# Faults are said at the field's path in the file, e.g. "m.plan: mission.items[3].doJumpId: expected an integer,
+# got []" (items counted from 0, as the JSON has them; params[4] is param5).
 
-def _number(v, where: str, name: str) -> float:
+_PLAN_FIELDS = {"command": "command", "frame": "frame", **{f"param{k}": f"params[{k - 1}]" for k in range(1, 8)}}
+
+
+def _number(v, where: str) -> float:
     if v is None:
         return math.nan  # QGroundControl writes NaN as null
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ValueError(f"{where}: {name} is {v!r}, not a number")
-    return float(v)
+        raise ValueError(f"{where}: expected a number or null, got {v!r}")
+    try:
+        return float(v)
+    except OverflowError:  # a JSON integer past a double's range
+        raise ValueError(f"{where}: expected a number, got an integer of {len(str(abs(v)))} digits") from None
 
 
 def _key(d: dict, key: str, where: str):
@@ -146,66 +172,67 @@ def _key(d: dict, key: str, where: str):
     return d[key]
 
 
+def _kind(v) -> str:
+    return {dict: "an object", list: "a list", str: "a string", bool: "true/false"}.get(type(v), repr(v))
+
+
 def parse_plan(text: str, source: str = "<plan>") -> Mission:
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as e:
         raise ValueError(f"{source}: not a JSON .plan file: {e.msg} at line {e.lineno}, column {e.colno}") \
             from None
+    except RecursionError:
+        raise ValueError(f"{source}: not a .plan file: JSON nested too deeply") from None
     if not isinstance(doc, dict):
         raise ValueError(f"{source}: a .plan file is a JSON object, not {type(doc).__name__}")
     if doc.get("fileType") != "Plan":
         raise ValueError(f"{source}: fileType is {doc.get('fileType')!r}, expected \"Plan\"")
-    if doc.get("version") != PLAN_VERSION:
+    if doc.get("version") != PLAN_VERSION or isinstance(doc.get("version"), bool):
         raise ValueError(f"{source}: plan version {doc.get('version')!r} is not supported (only {PLAN_VERSION})")
     mission = _key(doc, "mission", source)
     if not isinstance(mission, dict):
-        raise ValueError(f"{source}: \"mission\" is not an object")
-    if mission.get("version") != MISSION_VERSION:
+        raise ValueError(f"{source}: mission: expected an object, got {_kind(mission)}")
+    if mission.get("version") != MISSION_VERSION or isinstance(mission.get("version"), bool):
         raise ValueError(f"{source}: mission version {mission.get('version')!r} is not supported "
                          f"(only {MISSION_VERSION})")
     raw_items = _key(mission, "items", f"{source}: mission")
     if not isinstance(raw_items, list):
-        raise ValueError(f"{source}: mission.items is not a list")
-    home = None
-    if mission.get("plannedHomePosition") is not None:
-        h = mission["plannedHomePosition"]
-        where = f"{source}: mission.plannedHomePosition"
-        if not isinstance(h, list) or len(h) != 3:
-            raise ValueError(f"{where} is {h!r}, expected [latitude, longitude, altitude]")
-        lat, lon, alt = (_number(v, where, n) for v, n in zip(h, ("latitude", "longitude", "altitude"), strict=True))
-        x_y_as_int(M.MAV_FRAME_GLOBAL, lat, lon, where)  # range and NaN checks
-        if not math.isfinite(alt):
-            raise ValueError(f"{where}: altitude is {alt}")
-        home = (lat, lon, alt)
+        raise ValueError(f"{source}: mission.items: expected a list, got {_kind(raw_items)}")
+    home = _planned_home(mission, source)
 
-    complex_items = [f"item {i + 1} ({it.get('complexItemType', '?')})" for i, it in enumerate(raw_items)
+    complex_items = [f"mission.items[{i}] ({it.get('complexItemType', '?')})" for i, it in enumerate(raw_items)
                      if isinstance(it, dict) and it.get("type") == "ComplexItem"]
     if complex_items:
         raise ValueError(f"{source}: unsupported ComplexItem(s): {', '.join(complex_items)} — only SimpleItems "
                          "can be flown; in QGroundControl, save a copy with the pattern converted to waypoints")
     items, jump_ids, jumps = [], {}, []
     for i, it in enumerate(raw_items):
-        where = f"{source}: mission item {i + 1}"
+        base = f"{source}: mission.items[{i}]"
         if not isinstance(it, dict):
-            raise ValueError(f"{where} is not an object")
-        kind = _key(it, "type", where)
+            raise ValueError(f"{base}: expected an object, got {_kind(it)}")
+        kind = _key(it, "type", base)
         if kind != "SimpleItem":
-            raise ValueError(f"{where}: type {kind!r} is not supported (SimpleItem only)")
-        command = _key(it, "command", where)
-        frame = _key(it, "frame", where)
-        params = _key(it, "params", where)
+            raise ValueError(f"{base}.type: expected \"SimpleItem\", got {kind!r}")
+        command = _key(it, "command", base)
+        frame = _key(it, "frame", base)
+        params = _key(it, "params", base)
         if not isinstance(params, list) or len(params) != 7:
-            raise ValueError(f"{where}: params must be a list of 7 numbers, got {params!r}")
-        params = [_number(v, where, f"param{k + 1}") for k, v in enumerate(params)]
+            raise ValueError(f"{base}.params: expected a list of 7 numbers, got {params!r}")
+        params = [_number(v, f"{base}.params[{k}]") for k, v in enumerate(params)]
         auto = it.get("autoContinue", True)
         if not isinstance(auto, bool):
-            raise ValueError(f"{where}: autoContinue is {auto!r}, not true/false")
-        item = _item(where, command, frame, params, auto)
+            raise ValueError(f"{base}.autoContinue: expected true or false, got {auto!r}")
+        item = _item(lambda name, base=base: f"{base}.{_PLAN_FIELDS[name]}", command, frame, params, auto)
         if "doJumpId" in it:
-            jump_ids[it["doJumpId"]] = len(items)
+            jump_id = it["doJumpId"]
+            if isinstance(jump_id, bool) or not isinstance(jump_id, int):
+                raise ValueError(f"{base}.doJumpId: expected an integer, got {jump_id!r}")
+            if jump_id in jump_ids:
+                raise ValueError(f"{base}.doJumpId: {jump_id} is mission.items[{jump_ids[jump_id]}]'s too")
+            jump_ids[jump_id] = len(items)
         if command == DO_JUMP:
-            jumps.append((len(items), where))
+            jumps.append((len(items), f"{base}.params[0]"))
         items.append(item)
     for index, where in jumps:  # param1 names a doJumpId; the vehicle wants the target's seq
         target = items[index].param1
@@ -213,7 +240,27 @@ def parse_plan(text: str, source: str = "<plan>") -> Mission:
         if seq is None:
             raise ValueError(f"{where}: DO_JUMP to doJumpId {target:g}: no item has that doJumpId")
         items[index] = replace(items[index], param1=float(seq))
-    return Mission(items, home, source)
+    return Mission(_counted(items, f"{source}: mission.items"), home, source)
+
+
+def _counted(items: list, where: str) -> list:
+    if len(items) > MAX_ITEMS:
+        raise ValueError(f"{where}: {len(items)} items, more than MISSION_COUNT carries ({MAX_ITEMS})")
+    return items
+
+
+def _planned_home(mission: dict, source: str) -> tuple[float, float, float] | None:
+    h = mission.get("plannedHomePosition")
+    if h is None:
+        return None
+    where = f"{source}: mission.plannedHomePosition"
+    if not isinstance(h, list) or len(h) != 3:
+        raise ValueError(f"{where}: expected [latitude, longitude, altitude], got {h!r}")
+    lat, lon, alt = (_number(v, f"{where}[{k}]") for k, v in enumerate(h))
+    _x_y(M.MAV_FRAME_GLOBAL, lat, lon, lambda name: f"{where}[{int(name[-1]) - 5}]")  # range and NaN checks
+    if not math.isfinite(alt):
+        raise ValueError(f"{where}[2]: expected a finite altitude, got {alt}")
+    return lat, lon, alt
 
 
 def format_plan(mission: Mission) -> str:
@@ -283,18 +330,19 @@ def parse_wpl(text: str, source: str = "<wpl>") -> Mission:
                     raise ValueError(f"{where} (home): altitude is {alt}")
                 home = (lat, lon, alt)
             continue
-        items.append(_item(where, command, frame, params, autocontinue))
+        items.append(_item(lambda name, where=where: where, command, frame, params, autocontinue))
     notes = []
     if has_home:
         notes.append("line 0 (seq 0) is home, not a mission item (as QGroundControl reads WPL 110 for PX4)")
         for i, it in enumerate(items):  # DO_JUMP targets counted home as seq 0
             if it.command == DO_JUMP:
-                target = int(it.param1) - 1
+                whole = math.isfinite(it.param1) and it.param1 == int(it.param1)
+                target = int(it.param1) - 1 if whole else -1
                 if not 0 <= target < len(items):
                     raise ValueError(f"{source}: DO_JUMP (item {i + 1}) to seq {it.param1:g}: no such item "
                                      "(seq 0 is home)")
                 items[i] = replace(it, param1=float(target))
-    return Mission(items, home, source, notes)
+    return Mission(_counted(items, source), home, source, notes)
 
 
 def _fmt(v: float) -> str:
@@ -319,14 +367,25 @@ def format_wpl(mission: Mission) -> str:
 # --- files --------------------------------------------------------------------------------------------------
 
 def parse(text: str, source: str) -> Mission:
-    """A .plan (JSON object) or a WPL file, told apart by content."""
+    """A .plan (JSON object) or a WPL file, told apart by content. Every fault is a ValueError naming the file and
+    the field (a user's file is input, never a reason for a traceback)."""
     if text.lstrip().startswith("QGC WPL"):
-        return parse_wpl(text, source)
+        return _guarded(parse_wpl, text, source)
     if text.lstrip().startswith("{") or source.endswith(".plan"):
-        return parse_plan(text, source)
+        return _guarded(parse_plan, text, source)
     first = text.lstrip().splitlines()[0][:40] if text.strip() else ""
     raise ValueError(f"{source}: line 1: {first!r}: neither a QGroundControl .plan (JSON) nor a "
                      "\"QGC WPL 110\" waypoint file")
+
+
+def _guarded(parser, text: str, source: str) -> Mission:
+    """The parser's own checks name the field; a fault they missed is still said, as a fault of the file."""
+    try:
+        return parser(text, source)
+    except ValueError:
+        raise
+    except (TypeError, OverflowError, RecursionError, AttributeError, KeyError, IndexError) as e:
+        raise ValueError(f"{source}: cannot be read as a mission: {type(e).__name__}: {e}") from None
 
 
 def load(path) -> Mission:

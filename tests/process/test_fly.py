@@ -296,12 +296,21 @@ def test_fly_a_bad_file_sends_nothing_and_exits_2(spawn, tmp_path):
     bad = tmp_path / "bad.plan"
     bad.write_text('{"fileType": "Plan", "version": 1, "mission": {"version": 2, "items": [{"type": '
                    '"ComplexItem", "complexItemType": "survey"}]}}')
+    # A SimpleItem whose doJumpId is a list (once a traceback): the field is named, nothing else is said.
+    jump = tmp_path / "plan.json"
+    doc = plan_doc([(M.MAV_CMD_NAV_TAKEOFF, [0, 0, 0, None, 47.3977, 8.5456, 4])] * 4, (47.3977, 8.5456, 488.0))
+    doc["mission"]["items"][3]["doJumpId"] = []
+    jump.write_text(json.dumps(doc))
     inst = free_instance()
     # We hold the port fly would listen on: had it tried to connect, it would say it cannot (exit 1).
     held = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api_client_port(inst)}")
     try:
         code, p = run_fly(spawn, [bad, "--instance", inst])
-        assert code == 2 and "item 1 (survey)" in p.text() and "unsupported" in p.text(), p.text()
+        assert code == 2 and "mission.items[0] (survey)" in p.text() and "unsupported" in p.text(), p.text()
+        code, p = run_fly(spawn, [jump, "--instance", inst])
+        assert code == 2 and p.lines["out"] == [], p.text()
+        assert p.lines["err"] == [f"flightstack fly: {jump}: mission.items[3].doJumpId: expected an integer, "
+                                  "got []"], p.text()
         code, p = run_fly(spawn, [tmp_path / "nope.plan", "--instance", inst])
         assert code == 2 and "cannot read" in p.text(), p.text()
         assert held.recv_match(blocking=True, timeout=0.2) is None

@@ -4,6 +4,8 @@ import json
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as M
 
 from groundtools import planfile
@@ -140,29 +142,63 @@ NAN_PLAN = json.dumps(PLAN).replace("47.3979, 8.5457", "NaN, 8.5457")
 @pytest.mark.parametrize("content, expected", [
     ("{not json", "not a JSON .plan file: Expecting property name"),
     ("[1, 2]", "JSON object"),
+    ("[" * 100_000 + "]" * 100_000, "JSON nested too deeply"),
     (bad_plan(fileType="GeoFence"), "fileType is 'GeoFence'"),
     (bad_plan(version=2), "plan version 2"),
     (bad_plan(mission__version=1), "mission version 1"),
     (bad_plan(mission=KeyError), 'missing "mission"'),
-    (bad_plan(mission__items=KeyError), 'missing "items"'),
-    (bad_plan(mission__items__1__command=KeyError), 'mission item 2: missing "command"'),
-    (bad_plan(mission__items__1__frame=KeyError), 'mission item 2: missing "frame"'),
-    (bad_plan(mission__items__1__params=[0, 0, 0]), "mission item 2: params must be a list of 7"),
-    (bad_plan(mission__items__1__params=[0, 0, 0, 0, "47", 8, 10]), "mission item 2: param5 is '47'"),
-    (NAN_PLAN, "mission item 2: param5 (x) is nan"),
-    (bad_plan(mission__items__1__params=[0, 0, 0, None, None, 8.5, 10]), "mission item 2: param5 (x) is nan"),
-    (bad_plan(mission__items__1__params=[0, 0, 0, 0, 47.3, 8.5, None]), "mission item 2: param7"),
-    (bad_plan(mission__items__1__params=[0, 0, 0, 0, 91.0, 8.5, 10]), "mission item 2: latitude 91.0"),
-    (bad_plan(mission__items__1__params=[0, 0, 0, 0, 47.0, 181.0, 10]), "mission item 2: longitude 181.0"),
-    (bad_plan(mission__items__1__command=-1), "mission item 2: command -1"),
-    (bad_plan(mission__items__1__command=16.5), "mission item 2: command 16.5"),
-    (bad_plan(mission__items__1__frame=99), "mission item 2: frame 99"),
-    (bad_plan(mission__items__1__autoContinue="yes"), "mission item 2: autoContinue"),
-    (bad_plan(mission__items__2__params=[1, 3, -1, 0, 0.5, 0, 0]), "mission item 3: param5 (x) = 0.5"),
-    (bad_plan(mission__items__3__params=[9, 1, 0, 0, 0, 0, 0]), "mission item 4: DO_JUMP to doJumpId 9"),
-    (bad_plan(mission__items__1__type="Weird"), "mission item 2: type 'Weird'"),
-    (bad_plan(mission__plannedHomePosition=[95.0, 8.5, 488]), "plannedHomePosition: latitude 95.0"),
-    (bad_plan(mission__plannedHomePosition=[47.0, 8.5]), "plannedHomePosition is [47.0, 8.5]"),
+    (bad_plan(mission=[]), "mission: expected an object, got a list"),
+    (bad_plan(mission__items=KeyError), 'mission: missing "items"'),
+    (bad_plan(mission__items={}), "mission.items: expected a list, got an object"),
+    (bad_plan(mission__items__1=3), "mission.items[1]: expected an object, got 3"),
+    (bad_plan(mission__items__1__command=KeyError), 'mission.items[1]: missing "command"'),
+    (bad_plan(mission__items__1__frame=KeyError), 'mission.items[1]: missing "frame"'),
+    (bad_plan(mission__items__1__params=[0, 0, 0]),
+     "mission.items[1].params: expected a list of 7 numbers, got [0, 0, 0]"),
+    (bad_plan(mission__items__1__params=[0, 0, 0, 0, "47", 8, 10]),
+     "mission.items[1].params[4]: expected a number or null, got '47'"),
+    (NAN_PLAN, "mission.items[1].params[4]: expected a finite latitude, got nan"),
+    (bad_plan(mission__items__1__params=[0, 0, 0, None, None, 8.5, 10]),
+     "mission.items[1].params[4]: expected a finite latitude, got nan"),
+    (bad_plan(mission__items__1__params=[0, 0, 0, 0, 47.3, 8.5, None]),
+     "mission.items[1].params[6]: expected a finite altitude (z), got nan"),
+    (bad_plan(mission__items__1__params=[0, 0, 0, 0, 91.0, 8.5, 10]),
+     "mission.items[1].params[4]: latitude 91.0 is outside −90 … 90"),
+    (bad_plan(mission__items__1__params=[0, 0, 0, 0, 47.0, 181.0, 10]),
+     "mission.items[1].params[5]: longitude 181.0 is outside −180 … 180"),
+    (bad_plan(mission__items__1__params=[0, 0, 0, 0, 1000.0, 8.5, 10]), "mission.items[1].params[4]: latitude 1000.0"),
+    (bad_plan(mission__items__1__params=[0, 10**400, 0, 0, 47.0, 8.5, 10]),
+     "mission.items[1].params[1]: expected a number, got an integer of 401 digits"),
+    (bad_plan(mission__items__1__params=[0, 0, 1e39, 0, 47.0, 8.5, 10]),
+     "mission.items[1].params[2]: 1e+39 is beyond what MISSION_ITEM_INT's float32 carries"),
+    (bad_plan(mission__items__1__params=[0, 0, 0, 0, 47.0, 8.5, 1e300]), "mission.items[1].params[6]: 1e+300"),
+    (bad_plan(mission__items__1__frame=1, mission__items__1__params=[0, 0, 0, 0, 3e5, 0, -5]),
+     "mission.items[1].params[4]: param5 (x) = 300000.0 m is beyond ±214748 m"),
+    (bad_plan(mission__items__1__command=-1),
+     "mission.items[1].command: expected a MAV_CMD number (0 … 65535), got -1"),
+    (bad_plan(mission__items__1__command=16.5), "mission.items[1].command: expected a MAV_CMD number"),
+    (bad_plan(mission__items__1__command="16"), "mission.items[1].command: expected a MAV_CMD number"),
+    (bad_plan(mission__items__1__frame=99), "mission.items[1].frame: expected a MAV_FRAME number, got 99"),
+    (bad_plan(mission__items__1__frame=None), "mission.items[1].frame: expected a MAV_FRAME number, got None"),
+    (bad_plan(mission__items__1__autoContinue="yes"), "mission.items[1].autoContinue: expected true or false"),
+    (bad_plan(mission__items__2__params=[1, 3, -1, 0, 0.5, 0, 0]),
+     "mission.items[2].params[4]: param5 (x) = 0.5 must be a whole number for frame MISSION"),
+    (bad_plan(mission__items__3__doJumpId=[]), "mission.items[3].doJumpId: expected an integer, got []"),
+    (bad_plan(mission__items__3__doJumpId={"a": 1}), "mission.items[3].doJumpId: expected an integer, got {'a': 1}"),
+    (bad_plan(mission__items__3__doJumpId=2.5), "mission.items[3].doJumpId: expected an integer, got 2.5"),
+    (bad_plan(mission__items__3__doJumpId=True), "mission.items[3].doJumpId: expected an integer, got True"),
+    (bad_plan(mission__items__3__doJumpId=1), "mission.items[3].doJumpId: 1 is mission.items[0]'s too"),
+    (bad_plan(mission__items__3__params=[9, 1, 0, 0, 0, 0, 0]),
+     "mission.items[3].params[0]: DO_JUMP to doJumpId 9: no item has that doJumpId"),
+    (bad_plan(mission__items__3__params=[None, 1, 0, 0, 0, 0, 0]),
+     "mission.items[3].params[0]: DO_JUMP to doJumpId nan"),
+    (bad_plan(mission__items__1__type="Weird"), "mission.items[1].type: expected \"SimpleItem\", got 'Weird'"),
+    (bad_plan(mission__plannedHomePosition=[95.0, 8.5, 488]),
+     "mission.plannedHomePosition[0]: latitude 95.0 is outside −90 … 90"),
+    (bad_plan(mission__plannedHomePosition=[47.0, 8.5, None]),
+     "mission.plannedHomePosition[2]: expected a finite altitude, got nan"),
+    (bad_plan(mission__plannedHomePosition=[47.0, 8.5]),
+     "mission.plannedHomePosition: expected [latitude, longitude, altitude], got [47.0, 8.5]"),
 ])
 def test_bad_plan_files_name_file_item_and_fault(tmp_path, content, expected):
     path = write(tmp_path, "bad.plan", content)
@@ -178,7 +214,8 @@ def test_complex_items_are_named_as_unsupported(tmp_path):
     with pytest.raises(ValueError) as e:
         planfile.load(write(tmp_path, "survey.plan", doc))
     msg = str(e.value)
-    assert "unsupported ComplexItem" in msg and "item 2 (survey)" in msg and "item 7 (CorridorScan)" in msg
+    assert "unsupported ComplexItem" in msg and "mission.items[1] (survey)" in msg
+    assert "mission.items[6] (CorridorScan)" in msg
 
 
 def wpl_line(n, text):
@@ -194,11 +231,13 @@ def wpl_line(n, text):
     (wpl_line(3, "1\t0\t3\t22\t0\t0\t0\t0\t47.39\t8.54\t10"), "line 3: 11 fields"),
     (wpl_line(3, "1\t0\t3\tTAKEOFF\t0\t0\t0\t0\t47.39\t8.54\t10\t1"), "line 3: seq, current, frame, command"),
     (wpl_line(3, "1\t0\t3\t22\t0\t0\t0\t0\tabc\t8.54\t10\t1"), "line 3: p1 … p4, x, y, z must be numbers"),
-    (wpl_line(3, "1\t0\t3\t22\t0\t0\t0\t0\tnan\t8.54\t10\t1"), "line 3: param5 (x) is nan"),
-    (wpl_line(3, "1\t0\t3\t22\t0\t0\t0\t0\t47.39\t8.54\tnan\t1"), "line 3: param7"),
+    (wpl_line(3, "1\t0\t3\t22\t0\t0\t0\t0\tnan\t8.54\t10\t1"), "line 3: expected a finite latitude, got nan"),
+    (wpl_line(3, "1\t0\t3\t22\t0\t0\t0\t0\t47.39\t8.54\tnan\t1"), "line 3: expected a finite altitude (z)"),
+    (wpl_line(3, "1\t0\t3\t22\t0\tinf\t0\t0\t47.39\t8.54\t10\t1"),
+     "line 3: expected a finite number or NaN, got inf"),
     (wpl_line(3, "1\t0\t3\t22\t0\t0\t0\t0\t-90.5\t8.54\t10\t1"), "line 3: latitude -90.5"),
     (wpl_line(4, "5\t0\t3\t16\t0\t0\t0\t0\t47.39\t8.54\t10\t1"), "line 4: seq 5, expected 2"),
-    (wpl_line(4, "2\t0\t77\t16\t0\t0\t0\t0\t47.39\t8.54\t10\t1"), "line 4: frame 77"),
+    (wpl_line(4, "2\t0\t77\t16\t0\t0\t0\t0\t47.39\t8.54\t10\t1"), "line 4: expected a MAV_FRAME number, got 77"),
     (wpl_line(4, "2\t0\t3\t16\t0\t0\t0\t0\t47.39\t8.54\t10\t7"), "line 4: current and autocontinue"),
     (wpl_line(2, "0\t1\t0\t16\t0\t0\t0\t0\t147.39\t8.54\t488\t1"), "line 2 (home): latitude 147.39"),
     (wpl_line(5, "3\t0\t2\t177\t9\t1\t0\t0\t0\t0\t0\t1"), "DO_JUMP (item 3) to seq 9"),
@@ -217,3 +256,62 @@ def test_unreadable_files(tmp_path):
     p.write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(ValueError, match="not a text file"):
         planfile.load(p)
+
+
+def test_more_items_than_mission_count_carries_are_refused(monkeypatch):
+    monkeypatch.setattr(planfile, "MAX_ITEMS", 4)  # (65535 on the wire; five items stand for 65536)
+    with pytest.raises(ValueError, match=r"m\.plan: mission\.items: 5 items, more than MISSION_COUNT carries \(4\)"):
+        planfile.parse_plan(json.dumps(PLAN), "m.plan")
+
+
+JSON_VALUES = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
+                           lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner,
+                                                                                      max_size=3), max_leaves=6)
+
+
+def _paths(node, prefix=()):
+    """Every path into a JSON document (keys and list indices)."""
+    yield prefix
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _paths(v, (*prefix, k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _paths(v, (*prefix, i))
+
+
+PLAN_PATHS = [p for p in _paths(PLAN) if p]
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(changes=st.lists(st.tuples(st.sampled_from(PLAN_PATHS), JSON_VALUES), min_size=1, max_size=3))
+def test_any_value_anywhere_in_a_plan_is_read_or_refused_by_name(changes):
+    doc = json.loads(json.dumps(PLAN))
+    for path, value in changes:
+        node = doc
+        try:
+            for k in path[:-1]:
+                node = node[k]
+            node[path[-1]] = value
+        except (KeyError, IndexError, TypeError):  # an earlier change took that path away
+            continue
+    try:
+        text = json.dumps(doc)
+    except ValueError:
+        return
+    try:
+        planfile.parse(text, "fuzz.plan")
+    except ValueError as e:
+        assert str(e).startswith("fuzz.plan: ") and "cannot be read as a mission" not in str(e), str(e)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(line=st.integers(3, 6), field=st.integers(0, 11),
+       value=st.sampled_from(["nan", "inf", "-inf", "1e39", "1e400", "99999999999", "-1", "0.5", "x", "", "3e5"]))
+def test_any_field_of_a_wpl_line_is_read_or_refused_by_line(line, field, value):
+    fields = WPL.splitlines()[line - 1].split("\t")
+    fields[field] = value
+    try:
+        planfile.parse(wpl_line(line, "\t".join(fields)), "fuzz.txt")
+    except ValueError as e:
+        assert str(e).startswith("fuzz.txt: ") and "cannot be read as a mission" not in str(e), str(e)

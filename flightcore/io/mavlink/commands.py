@@ -1,6 +1,12 @@
 """COMMAND_LONG and COMMAND_INT: `{MAV_CMD: handler}`, each turning a command into a commander request (or a
-stream or mission change) and a MAV_RESULT. Every command gets a COMMAND_ACK; a refusal the commander decides is
-said by the commander itself (its event), any other refusal is said here as a STATUSTEXT warning.
+stream or mission change) and a MAV_RESULT. Every command gets exactly one COMMAND_ACK, whatever its parameters: a
+refusal the commander decides is said by the commander itself (its event), any other refusal is said here as a
+STATUSTEXT warning, and a handler that fails is FAILED, said and counted (`failed`) — never a lost ACK.
+
+Targets are checked against the vehicle's bounds (flightcore.nav.bounds) before the commander sees them, so a
+refused command changes nothing: the vehicle goes on flying what it flew. A parameter's NaN keeps the meaning PX4
+gives it ("keep the current one"); infinities, out-of-range numbers and places beyond home's limits or the
+geofence are DENIED, as PX4 answers a command with invalid parameters.
 """
 
 from __future__ import annotations
@@ -12,14 +18,16 @@ from typing import NamedTuple
 from pymavlink.dialects.v20 import common as M
 
 from flightcore.io.mavlink.streams import NAMES_BY_ID
+from flightcore.nav import bounds
 from flightcore.nav.commander import Arm, ChangeSpeed, Disarm, Reposition, SetMode, Takeoff
-from flightmath.frames import ned_to_nwu, yaw_ned_to_nwu
+from flightmath.frames import ned_to_nwu, wrap_pi, yaw_ned_to_nwu
 from flightmath.geo import Home, geodetic_to_ned
 from flightproto.modes import Mode, mode_from_px4
 from flightproto.statustext import Severity
 
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: arm or disarm whatever the checks say
 ACCEPTED, DENIED, UNSUPPORTED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED
+FAILED = M.MAV_RESULT_FAILED
 
 
 class CommandArgs(NamedTuple):
@@ -41,7 +49,12 @@ class CommandArgs(NamedTuple):
         return cls(msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7, False)
 
     def lat_lon(self) -> tuple[float, float]:
-        return (self.x / 1e7, self.y / 1e7) if self.is_int else (self.x, self.y)
+        """Degrees; COMMAND_INT's x = y = INT32_MAX is "unset", NaN as COMMAND_LONG has it (PX4)."""
+        if not self.is_int:
+            return self.x, self.y
+        if bounds.unset_xy(self.x, self.y):
+            return math.nan, math.nan
+        return self.x / 1e7, self.y / 1e7
 
 
 Result = tuple[int, str]  # (MAV_RESULT, the reason to say, or "")
@@ -54,6 +67,7 @@ class Commands:
         `broadcast(name) -> bool` sends a message on every link."""
         self.commander, self.origin, self.takeoff_alt, self.latest = commander, origin, takeoff_alt, latest
         self.streams, self.missions, self.broadcast, self.say = streams, missions, broadcast, say
+        self.failed = 0  # handlers that raised (a bug): each still got its ACK, FAILED
         self.handlers: dict[int, Callable[[CommandArgs], Result]] = {
             M.MAV_CMD_COMPONENT_ARM_DISARM: self.arm_disarm,
             M.MAV_CMD_NAV_TAKEOFF: self.takeoff,
@@ -70,12 +84,28 @@ class Commands:
         }
 
     def handle(self, link, msg) -> None:
-        """The router's handler for COMMAND_LONG and COMMAND_INT."""
-        handler = self.handlers.get(msg.command)
-        result, reason = handler(CommandArgs.of(msg)) if handler is not None else (UNSUPPORTED, "")
+        """The router's handler for COMMAND_LONG and COMMAND_INT: one ACK, whatever happens."""
+        try:
+            result, reason = self.result_of(msg)
+        except Exception as e:  # a handler's bug: the client still gets its answer, and we hear of it
+            self.failed += 1
+            result, reason = FAILED, f"command {msg.command} failed: {type(e).__name__}: {e}"
         link.send(link.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
         if reason and result != ACCEPTED:
-            self.say(reason, Severity.WARNING)
+            self.say(reason, Severity.ERROR if result == FAILED else Severity.WARNING)
+
+    def result_of(self, msg) -> Result:
+        handler = self.handlers.get(msg.command)
+        if handler is None:
+            return UNSUPPORTED, ""
+        if msg.get_type() == "COMMAND_INT" and bounds.nan_as_int_xy(msg.x, msg.y):
+            return DENIED, f"command {msg.command}: x and y are a NaN's bits sent as integers"  # as PX4 refuses
+        return handler(CommandArgs.of(msg))
+
+    def limits(self) -> bounds.Limits:
+        """Home and the geofence as the vehicle has them now."""
+        s = self.commander.settings
+        return bounds.Limits(self.commander.home, s.fence_radius_m, s.fence_height_m)
 
     def _decided(self, request) -> Result:
         d = self.commander.handle(request)  # the commander says why, as its event
@@ -90,20 +120,55 @@ class Commands:
         return self._decided(Arm(force) if p.p1 == 1 else Disarm(force))
 
     def takeoff(self, p: CommandArgs) -> Result:
-        alt = p.z - self.origin.alt_m if math.isfinite(p.z) else self.takeoff_alt()
+        """param7 the altitude AMSL; NaN: MIS_TAKEOFF_ALT above home. Either within the vehicle's ceiling."""
+        if math.isnan(p.z):
+            alt = self.takeoff_alt()
+        elif math.isfinite(p.z):
+            alt = p.z - self.origin.alt_m
+        else:
+            return DENIED, f"take-off refused: altitude {p.z} m is not a finite number"
+        problem = bounds.altitude(alt, self.limits(), bounds.TAKEOFF_MIN_M)
+        if problem:
+            return DENIED, f"take-off refused: {problem}"
         return self._decided(Takeoff(alt))
 
     def reposition(self, p: CommandArgs) -> Result:
-        lat, lon = p.lat_lon()
-        if not (math.isfinite(lat) and math.isfinite(lon)):
-            return DENIED, "reposition: latitude and longitude are needed"
-        x, y, _ = ned_to_nwu(geodetic_to_ned(self.origin, lat, lon, self.origin.alt_m))
+        """As PX4's navigator reads DO_REPOSITION: lat/lon NaN (or COMMAND_INT's INT32_MAX) stay where the vehicle
+        is horizontally, altitude NaN at its height, yaw NaN on its heading, speed NaN or ≤ 0 at the cruise speed
+        — all NaN holds here (QGroundControl's Pause). What is given is checked; what is kept is where it is."""
         record = self.latest()
-        here_z = record.measured.z_m if record is not None else 0.0  # no altitude given: the one flown now
-        z = p.z - self.origin.alt_m if math.isfinite(p.z) else here_z
-        yaw = yaw_ned_to_nwu(p.p4) if math.isfinite(p.p4) else None
+        if record is None:
+            return DENIED, "reposition refused: no position estimate yet"
+        here = record.measured
+        limits = self.limits()
+        xy, problem = self._target_xy(p, (here.x_m, here.y_m), limits)
+        z = here.z_m
+        if problem is None and not math.isnan(p.z):
+            z = p.z - self.origin.alt_m
+            problem = bounds.finite("altitude", p.z, "m") or bounds.altitude(z, limits)
+        yaw = None
+        if problem is None and not math.isnan(p.p4):
+            yaw_ned, problem = bounds.heading(p.p4)  # said as the client sent it
+            yaw = None if problem else wrap_pi(yaw_ned_to_nwu(yaw_ned))
+        if problem is None and math.isinf(p.p1) and p.p1 > 0:  # ≤ 0 and NaN are the cruise speed
+            problem = bounds.finite("speed", p.p1, "m/s")
+        if problem:
+            return DENIED, f"reposition refused: {problem}"
         speed = p.p1 if math.isfinite(p.p1) and p.p1 > 0 else None
-        return self._decided(Reposition((x, y, z), yaw, speed))
+        return self._decided(Reposition((*xy, z), yaw, speed))
+
+    def _target_xy(self, p: CommandArgs, here_xy: tuple, limits: bounds.Limits):
+        """→ ((x, y) NWU to fly to, None) or (None, why not). PX4 moves only when both lat and lon are finite."""
+        lat, lon = p.lat_lon()
+        if math.isinf(lat) or math.isinf(lon):
+            return None, bounds.lat_lon(lat, lon)
+        if math.isnan(lat) or math.isnan(lon):
+            return here_xy, None
+        problem = bounds.lat_lon(lat, lon)
+        if problem:
+            return None, problem
+        x, y, _ = ned_to_nwu(geodetic_to_ned(self.origin, lat, lon, self.origin.alt_m))
+        return (x, y), bounds.horizontal((x, y), limits)
 
     def change_speed(self, p: CommandArgs) -> Result:
         """param2 the speed (m/s), for this flight's mode: no parameter changes. As PX4's navigator reads it, any

@@ -1,15 +1,25 @@
 """Offboard setpoints from SET_POSITION_TARGET_LOCAL_NED and SET_POSITION_TARGET_GLOBAL_INT, handed to the
-commander (flightcore.nav.offboard checks them; the commander flies them in OFFBOARD and watches the stream for
-its loss). A rejected setpoint is counted and said, at most once a second of simulated time.
+commander (flightcore.nav.offboard checks their fields; the commander flies them in OFFBOARD and watches the stream
+for its loss). A position is also held to the vehicle's bounds (flightcore.nav.bounds): a latitude/longitude on
+Earth, within home's distance limit or the geofence, under the ceiling; a yaw within ±2π, flown wrapped. A
+rejected setpoint is counted and said, at most once a second of simulated time, and is not flown: the vehicle
+goes on with the last good one (and a stream of only rejected ones ends in the offboard-loss failsafe).
+
+PX4's mavlink_receiver drops a non-finite setpoint silently and leaves positions to its geofence failsafe; we say
+why, and refuse a position outside the fence before it is flown.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
+from dataclasses import replace
 
 from pymavlink.dialects.v20 import common as M
 
-from flightcore.nav.offboard import setpoint_from_ned
+from flightcore.nav import bounds
+from flightcore.nav.offboard import IGNORE_POS, IGNORE_YAW, setpoint_from_ned
+from flightmath.frames import wrap_pi
 from flightmath.geo import Home, geodetic_to_ned
 from flightproto.statustext import Severity
 
@@ -25,21 +35,47 @@ class Setpoints:
 
     def handle(self, link, msg) -> None:
         t_us = self.now_us()
+        uses_position = msg.type_mask & IGNORE_POS != IGNORE_POS
+        pos_ned = (0.0, 0.0, 0.0)
         if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
             if msg.coordinate_frame not in _GLOBAL_FRAMES:
                 return self._reject(t_us, f"offboard frame {msg.coordinate_frame} is not supported")
-            rel = msg.coordinate_frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-            pos_ned = geodetic_to_ned(self.origin, msg.lat_int / 1e7, msg.lon_int / 1e7,
-                                      msg.alt + (self.origin.alt_m if rel else 0.0))
+            if uses_position:
+                lat, lon = msg.lat_int / 1e7, msg.lon_int / 1e7
+                problem = bounds.lat_lon(lat, lon)
+                if problem:
+                    return self._reject(t_us, f"offboard position: {problem}")
+                rel = msg.coordinate_frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+                pos_ned = geodetic_to_ned(self.origin, lat, lon, msg.alt + (self.origin.alt_m if rel else 0.0))
         else:
             if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
                 return self._reject(t_us, f"offboard frame {msg.coordinate_frame} is not supported")
             pos_ned = (msg.x, msg.y, msg.z)
+        if not msg.type_mask & IGNORE_YAW and math.isfinite(msg.yaw):  # (offboard.py refuses a non-finite one)
+            _, problem = bounds.heading(msg.yaw)  # said as the client sent it (NED)
+            if problem:
+                return self._reject(t_us, f"offboard {problem}")
         sp, reason = setpoint_from_ned(t_us * 1e-6, msg.type_mask, pos_ned, (msg.vx, msg.vy, msg.vz),
                                        (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate)
         if sp is None:
             return self._reject(t_us, reason)
+        sp, problem = self._bounded(sp)
+        if sp is None:
+            return self._reject(t_us, problem)
         self.commander.offboard(sp)
+
+    def _bounded(self, sp):
+        """→ (the setpoint with its yaw wrapped to [−π, π), "") or (None, why not)."""
+        c = self.commander
+        limits = bounds.Limits(c.home, c.settings.fence_radius_m, c.settings.fence_height_m)
+        if sp.position is not None:
+            # No floor: an offboard landing may aim a little under the ground, as the vehicle's own does.
+            problem = bounds.point(sp.position, limits, low_m=None)
+            if problem:
+                return None, f"offboard position: {problem}"
+        if sp.yaw_rad is not None:
+            sp = replace(sp, yaw_rad=wrap_pi(sp.yaw_rad))
+        return sp, ""
 
     def _reject(self, t_us: int, reason: str) -> None:
         self.rejected += 1

@@ -73,14 +73,18 @@ class Streams:
         return out
 
     def set_interval(self, msg_id: float, interval_us: float) -> str | None:
-        """SET_MESSAGE_INTERVAL: 0 the default rate, < 0 off, else every `interval_us`. → why not, or None."""
-        name = NAMES_BY_ID.get(int(msg_id)) if math.isfinite(msg_id) else None
+        """SET_MESSAGE_INTERVAL: 0 the default rate, < 0 off, else every `interval_us` (at most 2³¹ µs, ≈ 36 min).
+        → why not, or None. A NaN or infinite interval means nothing (PX4 reads NaN as the default and +inf as off,
+        by accident of its comparisons); HEARTBEAT's 1 Hz is not the client's to change, as in PX4."""
+        name = NAMES_BY_ID.get(int(round(msg_id))) if math.isfinite(msg_id) else None
         if name is None or name == "AUTOPILOT_VERSION":
-            return f"message {msg_id:g} cannot be streamed"
-        if math.isnan(interval_us):
-            return f"interval {interval_us} µs is not a number"
+            return f"message interval: message {msg_id:g} cannot be streamed"
+        if name == "HEARTBEAT":
+            return "message interval: HEARTBEAT's rate is fixed at 1 Hz"
+        if not math.isfinite(interval_us):
+            return f"message interval: {interval_us} µs is not a finite number"
         self.interval_us[name] = (_default_us(name) if interval_us == 0 else -1 if interval_us < 0
-                                  else int(min(interval_us, 2**31)))
+                                  else max(1, int(min(interval_us, 2**31))))  # 0 < interval < 1 µs is not "off"
         return None
 
     def request_data_stream(self, stream_id: int, rate_hz: int, start: int) -> None:
