@@ -52,6 +52,12 @@ class TickStats:
         a = np.roll(self._period[:n], -start)
         return a[np.isfinite(a)]
 
+    def link_us(self):
+        """The recorded link work of each tick (µs), oldest first (0 for a tick without any)."""
+        n = min(self.count, self._cap)
+        start = self.count % self._cap if self.count > self._cap else 0
+        return np.roll(self._link[:n], -start)
+
     def summary(self) -> dict:
         n = min(self.count, self._cap)
         out = {"ticks": self.count, "overruns": self.overruns}

@@ -1,7 +1,12 @@
 """The PARAM_* protocol over the vehicle's parameter store (flightcore.params.store), values encoded as PX4 does
 (bytewise INT32, flightproto.params_wire). An accepted PARAM_SET is applied at the next tick boundary — gains by
-rebuilding the controller, the rest as the commander's new FlightSettings — and saved off the loop thread by
-the store's saver (flightcore.io.params_saver). Every PARAM_SET is answered with the value now in force.
+rebuilding the controller, the rest as the commander's new FlightSettings, one rebuild however many sets came
+in between — and saved off the loop thread by the store's saver (flightcore.io.params_saver). Every PARAM_SET is
+answered with the value now in force.
+
+PARAM_REQUEST_LIST as PX4 does it (src/modules/mavlink/mavlink_parameters.cpp, `_send_all_index`): a request
+(re)starts the link's one listing, and `service` sends it a few parameters at a time, so a repeated request
+restarts the listing rather than adding one, and a flood of requests costs no more than one listing.
 """
 
 from __future__ import annotations
@@ -22,10 +27,18 @@ def _name(param_id) -> str:
     return name.rstrip("\x00")
 
 
+# PARAM_VALUEs of a listing sent per link and service: PX4 sends up to 20 per pass of its MAVLink loop over UDP
+# (3 on a radio). At 250 services/s that is 5000 a second, the whole list in a few services.
+PARAMS_PER_SERVICE = 20
+
+
 class Parameters:
     def __init__(self, sysid: int, store: ParamStore, core, say: Callable[[str, Severity], None]):
         self.store, self.core, self.say = store, core, say
         self.mav = new_mavlink(sysid, 1)
+        self._listing: dict[object, int] = {}  # link → the next index of its listing (PX4's _send_all_index)
+        self._pending: set[str] = set()  # changes queued for the next tick boundary: "gains", "settings"
+        self._serviced = False  # someone calls `service` (a face that does not pace the listing gets it at once)
 
     def value(self, i: int):
         """PARAM_VALUE of parameter index i."""
@@ -42,8 +55,29 @@ class Parameters:
     # --- the router's handlers -------------------------------------------------------------------------
 
     def request_list(self, link, msg) -> None:
-        for i in range(len(self.store)):
-            link.send(self.value(i))
+        """Start the link's listing, or start it again from the first parameter (as PX4 does)."""
+        if not self._serviced:
+            for i in range(len(self.store)):
+                link.send(self.value(i))
+            return
+        self._listing[link] = 0
+
+    def service(self, per_link: int = PARAMS_PER_SERVICE) -> None:
+        """Between ticks: the next few parameters of every listing going on."""
+        self._serviced = True
+        for link, start in list(self._listing.items()):
+            end = min(start + per_link, len(self.store))
+            for i in range(start, end):
+                link.send(self.value(i))
+            if end >= len(self.store):
+                del self._listing[link]
+            else:
+                self._listing[link] = end
+
+    @property
+    def listing(self) -> bool:
+        """A listing is under way on some link."""
+        return bool(self._listing)
 
     def request_read(self, link, msg) -> None:
         i = msg.param_index if msg.param_index >= 0 else self._index(msg.param_id)
@@ -64,9 +98,19 @@ class Parameters:
             self.apply(d.name)
 
     def apply(self, name: str) -> None:
-        """Parameter `name` changed: fly by it from the next tick boundary on."""
+        """Parameter `name` changed: fly by it from the next tick boundary on. The change is read from the store
+        when applied, so one request stands for every set before it (a PARAM_SET storm rebuilds once a tick)."""
         store = self.store
-        if name in GAIN_PARAMS:
-            self.core.request(lambda core: core.set_controller(store.controller, store.gains()))
-        else:
-            self.core.request(lambda core: core.commander.configure(FlightSettings.from_params(store.get)))
+        kind = "gains" if name in GAIN_PARAMS else "settings"
+        if kind in self._pending:
+            return
+        self._pending.add(kind)
+
+        def change(core) -> None:
+            self._pending.discard(kind)
+            if kind == "gains":
+                core.set_controller(store.controller, store.gains())
+            else:
+                core.commander.configure(FlightSettings.from_params(store.get))
+
+        self.core.request(change)
