@@ -1,8 +1,9 @@
-"""Bounds on what a client may ask the vehicle to fly: the one copy of the limits that commands (DO_REPOSITION,
-NAV_TAKEOFF), offboard setpoints and mission items are checked against. Pure: numbers in, and out either the
-value to fly or a reason a person can read (in ASCII: pymavlink decodes STATUSTEXT as ASCII, so "°" or "π"
-would reach its users as "��"); each caller turns a reason into its protocol's refusal (a COMMAND_ACK
-result, a rejected setpoint, a MISSION_ACK error) and the vehicle goes on flying what it flew.
+"""Bounds on what a client may ask the vehicle to fly: the limits that commands (DO_REPOSITION, NAV_TAKEOFF) and
+offboard setpoints are checked against, the same as a mission item's (flightcore.nav.mission holds the same numbers;
+tests/unit/test_bounds.py keeps them equal). Pure: numbers in, and out either the value to fly or a reason a person
+can read — in ASCII, since pymavlink decodes STATUSTEXT as ASCII ("°" would reach its users as "��"). Each caller
+turns a reason into its protocol's refusal (a COMMAND_ACK result, a rejected setpoint, a MISSION_ACK error), and the
+vehicle goes on flying what it flew.
 
 What PX4 gives a meaning is kept: NaN in a command's position or yaw is "keep the current one", and COMMAND_INT's
 x = y = INT32_MAX is "unset" (mavlink_receiver). Everything else must be a finite number in range:
@@ -46,13 +47,23 @@ class Limits:
         return min(MAX_ALTITUDE_M, self.fence_ver_m) if self.fence_ver_m > 0 else MAX_ALTITUDE_M
 
 
+def latitude(lat_deg: float) -> str | None:
+    """Why a latitude is none on Earth, or None."""
+    if math.isfinite(lat_deg) and -90.0 <= lat_deg <= 90.0:
+        return None
+    return f"latitude {lat_deg:g} deg is outside [-90, 90]"
+
+
+def longitude(lon_deg: float) -> str | None:
+    """Why a longitude is none on Earth, or None."""
+    if math.isfinite(lon_deg) and -180.0 <= lon_deg <= 180.0:
+        return None
+    return f"longitude {lon_deg:g} deg is outside [-180, 180]"
+
+
 def lat_lon(lat_deg: float, lon_deg: float) -> str | None:
     """Why a latitude/longitude is no place on Earth, or None."""
-    if not (math.isfinite(lat_deg) and -90.0 <= lat_deg <= 90.0):
-        return f"latitude {lat_deg:g} deg is outside [-90, 90]"
-    if not (math.isfinite(lon_deg) and -180.0 <= lon_deg <= 180.0):
-        return f"longitude {lon_deg:g} deg is outside [-180, 180]"
-    return None
+    return latitude(lat_deg) or longitude(lon_deg)
 
 
 def unset_xy(x: int, y: int) -> bool:

@@ -87,6 +87,7 @@ AMSL = 488.0  # the harness's home altitude (flightmath.geo.DEFAULT_HOME)
     ((-1, 1, 0, 7.0, "here", "here", NAN), "yaw 7 rad is outside [-6.283, 6.283]"),
     ((-1, 1, 0, math.inf, "here", "here", NAN), "yaw inf rad is outside [-6.283, 6.283]"),
     ((math.inf, 1, 0, NAN, "here", "here", NAN), "speed inf m/s is not a finite number"),
+    ((-math.inf, 1, 0, NAN, "here", "here", NAN), "speed -inf m/s is not a finite number"),
 ])
 def test_a_reposition_out_of_bounds_is_refused_said_and_not_flown(flying, params, words):
     v, api = flying

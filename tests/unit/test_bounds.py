@@ -101,3 +101,9 @@ def test_the_reasons_are_ascii_as_every_gcs_decodes_statustext():
                bounds.altitude(1e9, Limits(fence_ver_m=5.0)), bounds.altitude(1e9, NONE, None),
                bounds.heading(1e30)[1], bounds.finite("speed", math.inf, "m/s")]
     assert all(r and r.isascii() for r in reasons), reasons
+
+
+def test_a_mission_item_is_held_to_the_same_limits():
+    from flightcore.nav import mission
+
+    assert (mission.MAX_DISTANCE_M, mission.MAX_ALTITUDE_M) == (bounds.MAX_DISTANCE_M, bounds.MAX_ALTITUDE_M)

@@ -150,7 +150,7 @@ class Commands:
         if problem is None and not math.isnan(p.p4):
             yaw_ned, problem = bounds.heading(p.p4)  # said as the client sent it
             yaw = None if problem else wrap_pi(yaw_ned_to_nwu(yaw_ned))
-        if problem is None and math.isinf(p.p1) and p.p1 > 0:  # ≤ 0 and NaN are the cruise speed
+        if problem is None and math.isinf(p.p1):  # a finite ≤ 0, or NaN, is the cruise speed
             problem = bounds.finite("speed", p.p1, "m/s")
         if problem:
             return DENIED, f"reposition refused: {problem}"
