@@ -30,7 +30,7 @@ def test_a_flood_of_bad_frames_on_both_links_does_not_disturb_a_mission():
     good = [c.mav.command_long_encode(v.sysid, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0).pack(c.mav),
             c.mav.param_request_read_encode(v.sysid, 1, b"MPC_XY_CRUISE", -1).pack(c.mav),
             c.mav.mission_request_int_encode(v.sysid, 1, 2).pack(c.mav)]
-    # From strangers (the vehicle's own sysid among them: addressed or not, everything reaches the router).
+    # From strangers (the vehicle's own sysid among them: those the links drop before the router, as PX4 does).
     frames = fuzz_frames(rng, good, [v.sysid, 200, 250], 6000, v.sysid)
     flooders = [v.client(name, default=False) for name in ("gcs", "api")]
     reached = []
@@ -38,18 +38,19 @@ def test_a_flood_of_bad_frames_on_both_links_does_not_disturb_a_mission():
         flooders[i % 2].raw(f, ("flood", i % 7))
         if i % 20 == 19:
             v.tick()
-            c.heartbeat()  # the client keeps speaking, to be answered again (a flood frame steals the link)
+            c.heartbeat()  # the client keeps speaking, or its peer slot would expire
             reached += [m.seq for m in c.drain() if m.get_type() == "MISSION_ITEM_REACHED"]
     handled = sum(link.drained for link in v.links.values())
     assert handled >= len(frames) - 2 * 32  # all were read (at most a tick's worth still queued)
     assert v.face.router.errors == {}, v.face.router.errors  # no handler failed on any of it
-    assert v.face.router.rejected > 100 and len(v.face.router.handled) >= 10  # both kinds came through
+    own = sum(link.own_sysid for link in v.links.values())  # dropped by the links: the vehicle's own sysid
+    assert own > 50 and v.face.router.rejected > 50  # both kinds of refusal happened
+    assert len(v.face.router.handled) >= 10  # and the good frames came through
 
     # The mission went on through it and finishes: every item reached, landed, disarmed by itself.
     while 4 not in reached:
         c.heartbeat()
         reached.append(c.expect("MISSION_ITEM_REACHED", timeout_s=60).seq)
-    # (a MISSION_ITEM_REACHED sent while a flood frame had made its sender the peer went to the flood)
     assert reached[-1] == 4 and reached == sorted(reached), (reached, v.said)
     done = c.expect("MISSION_CURRENT", lambda m: m.mission_state == M.MISSION_STATE_COMPLETE, timeout_s=10)
     assert (done.seq, done.total) == (4, 5)
