@@ -1,5 +1,6 @@
-"""What every flightstack process does the same way: stop on SIGTERM/SIGINT, take a CPU, read --home,
-take zenoh options, report a usage error (docs/architecture.md, "Processes").
+"""What every flightstack process does the same way: stop on SIGTERM/SIGINT/SIGHUP within a bounded time, die
+with a parent that asks for it, take a CPU, read --home, take zenoh options, report a usage error
+(docs/architecture.md, "Processes").
 
 It lives here, beside the other facts every end shares, so the simulator's main (sitl/main.py), the
 flight core's (flightcore/main.py) and the ground station's (gcs/main.py) can each use it without
@@ -12,7 +13,12 @@ import os
 import signal
 import socket
 import sys
+import threading
 import time
+
+EXIT_DEADLINE_S = 1.2  # from the first stop signal (or the start of a clean-up): gone by then, whatever blocks
+HARD_DEADLINE_S = 1.6  # ... and should even os._exit never run (a thread stuck holding the GIL), SIGALRM ends it
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)  # SIGHUP: the terminal closed
 
 
 class Stop(BaseException):
@@ -20,13 +26,78 @@ class Stop(BaseException):
     KeyboardInterrupt: no `except Exception` on the way (a decoder counting bad frames) may swallow it."""
 
 
-def _raise_stop(signum, frame):
-    raise Stop(signal.Signals(signum).name)
+_stop = {"requested": None}  # the first stop signal's name, once one has come
 
 
-def install_stop_handlers() -> None:
-    signal.signal(signal.SIGTERM, _raise_stop)
-    signal.signal(signal.SIGINT, _raise_stop)
+def install_stop_handlers(on_stop=None, exit_within_s: float | None = None, prog: str = "flightstack") -> None:
+    """SIGTERM, SIGINT and SIGHUP ask the process to stop.
+
+    The first one calls `on_stop(signal name)` — the process's loop then ends at its next boundary, so that no
+    stop lands in the middle of a write — or, without `on_stop`, raises Stop where the main thread is, so that a
+    blocking wait ends at once. Later ones are ignored: they must not cut the clean-up short. `exit_within_s`: from
+    the first signal on, the process is gone within that time whatever its clean-up does (arm_exit_deadline,
+    exit code 0)."""
+    _stop["requested"] = None
+
+    def handler(signum, frame):
+        name = signal.Signals(signum).name
+        if _stop["requested"] is not None:
+            return
+        _stop["requested"] = name
+        if exit_within_s is not None:
+            arm_exit_deadline(prog, 0, exit_within_s)
+        if on_stop is None:
+            raise Stop(name)
+        on_stop(name)
+
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, handler)
+
+
+def stop_requested() -> str | None:
+    """The name of the stop signal that came, or None."""
+    return _stop["requested"]
+
+
+_deadline = {"armed": False}
+
+
+def arm_exit_deadline(prog: str, code: int, seconds: float = EXIT_DEADLINE_S) -> None:
+    """Bound the rest of the process's life: `seconds` from now it leaves with `code` (os._exit, after a line saying
+    so), whatever its clean-up is still waiting for — a zenoh session that will not close, a thread that will not
+    end (threading's shutdown would wait for it forever). Should even that never run, SIGALRM (its default action:
+    the kernel ends the process, exit status −14) comes HARD_DEADLINE_S − EXIT_DEADLINE_S later. The first arming
+    stands; later ones change nothing."""
+    if _deadline["armed"]:
+        return
+    _deadline["armed"] = True
+
+    def leave():
+        try:
+            print(f"{prog}: the clean-up did not end within {seconds:g} s; leaving now (exit code {code})",
+                  file=sys.stderr, flush=True)
+        finally:
+            leave_now(code)
+
+    try:  # first, being a mere system call: the timer's thread could deadlock on a lock a signal interrupted
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)  # (signal functions work only on the main thread)
+        signal.setitimer(signal.ITIMER_REAL, seconds + HARD_DEADLINE_S - EXIT_DEADLINE_S)
+    except ValueError:
+        pass
+    timer = threading.Timer(seconds, leave)
+    timer.daemon = True
+    timer.start()
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Ask the kernel for SIGTERM when the parent dies (Linux PR_SET_PDEATHSIG); for a child between fork and exec
+    (subprocess's preexec_fn). A parent already gone before the request (the race it cannot see) is a SIGTERM now."""
+    import ctypes
+
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent_pid:
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 def choice_error(what: str, value, choices) -> str | None:
@@ -60,8 +131,11 @@ def fail(prog: str, text: str) -> int:
 def leave_now(code: int) -> int:
     """Exit at once with `code`, output flushed: for a process whose zenoh session will not close quickly
     (see flightproto.zenoh_session.close_session) once everything else is closed."""
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a pipe whose reader is gone: leave all the same
+            pass
     os._exit(code)
 
 

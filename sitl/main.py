@@ -2,6 +2,10 @@
 (docs/architecture.md, "Processes").
 
 The argument parser and the run function; flightstack/cli.py only dispatches here.
+
+Exit codes: 0 after a stop signal (SIGTERM, SIGINT, SIGHUP) or the end of `--duration`; 1 after an error (its
+traceback printed); 2 for bad arguments or a port that cannot be listened on. A stop signal ends the run at the
+next tick's boundary; the process is gone within flightproto.process.EXIT_DEADLINE_S of it whatever happens.
 """
 
 from __future__ import annotations
@@ -12,7 +16,9 @@ from pathlib import Path
 
 from flightproto.ports import instance_error
 from flightproto.process import (
+    EXIT_DEADLINE_S,
     Stop,
+    arm_exit_deadline,
     choice_error,
     cpu_error,
     fail,
@@ -20,6 +26,7 @@ from flightproto.process import (
     install_stop_handlers,
     parse_home,
     pin_cpu,
+    stop_requested,
 )
 from sitl.model.config import CONFIG_NAMES
 from sitl.model.disturbances import NAMED_PROFILES
@@ -62,6 +69,10 @@ def run(args) -> int:
     from sitl.model.disturbances import named_profile
     from sitl.model.vehicle import SimVehicle
 
+    # From here on a signal asks for a stop (before, its default action ends the process at once): the loop stops
+    # at the next tick's boundary, nothing half stepped or half logged.
+    running = {}
+    install_stop_handlers(lambda name: running["server"].stop() if running else None, EXIT_DEADLINE_S, "sitl")
     err = check_args(args)
     home = None
     if err is None:
@@ -72,9 +83,11 @@ def run(args) -> int:
     vehicle = SimVehicle(Airframe(), plant_config(args.config), named_profile(args.disturbance, args.seed),
                          seed=args.seed)
     log = StateLog(args.log) if args.log else None
-    server = LockstepServer(vehicle, args.instance, args.speed, home, log, args.stall_timeout, args.duration,
-                            host=args.host, busy_poll=args.busy_poll)
-    install_stop_handlers()
+    server = running["server"] = LockstepServer(vehicle, args.instance, args.speed, home, log, args.stall_timeout,
+                                                args.duration, host=args.host, busy_poll=args.busy_poll)
+    if stop_requested():  # it came while the vehicle was being built
+        server.close()
+        return 0
     try:
         server.listen()
     except OSError as e:
@@ -84,3 +97,6 @@ def run(args) -> int:
         return server.run()  # closes the server on the way out, however it leaves
     except (Stop, Shutdown):
         return 0
+    except Exception:
+        arm_exit_deadline("sitl", 1)  # the traceback is printed on the way out; nothing may hold the exit up
+        raise

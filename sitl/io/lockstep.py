@@ -7,6 +7,13 @@ frame lost to garbage on the link must not deadlock both ends; the core answers 
 and a stall longer than stall_timeout_s is reported once. Answers for other ticks, other message types,
 bad frames and second clients are counted and ignored.
 
+While no core is connected nothing is integrated: time stands still, and the vehicle with it, exactly as the last
+answer left it — on the ground at the start, or wherever it was flying when its core went away (its rotors at
+their last speeds). The next core to connect gets that very tick: it finds the vehicle as the last one left it.
+
+A stop (`stop`, from another thread or a signal handler) ends the run at the next tick's boundary, never in the
+middle of a step or a log write.
+
 The state goes first. With `busy_poll` (each process on a CPU of its own) it goes in a write of its own:
 the core computes its answer while the simulator is still encoding the sensors, and the simulator spins
 on a non-blocking socket instead of sleeping in recv, which saves the ≈ 30 µs wake-up of a halted vCPU
@@ -40,6 +47,7 @@ from sitl.model.vehicle import SimVehicle
 RESEND_S = 0.1
 CATCH_UP_S = 0.05  # a paced run that falls further behind than this restarts its schedule
 SPIN_S = 0.0002  # sleep until this close to a deadline, then spin (a sleep wakes ≈ 90 µs late here)
+RESTING_M = 0.01  # this close to the ground and this slow (m/s), a waiting vehicle is said to rest on it
 
 
 @dataclass
@@ -87,6 +95,7 @@ class LockstepServer:
         self._client_lock = threading.Lock()
         self._client_ready = threading.Event()
         self._stop = threading.Event()
+        self._stopping = False  # the same as _stop, read at every tick (an attribute costs less than is_set())
         self._closed = False
 
     def say(self, text: str) -> None:
@@ -123,8 +132,19 @@ class LockstepServer:
             self.say(f"refused a second client from {addr[0]}:{addr[1]} (a core is already connected)")
             conn.close()
 
+    def waiting_text(self) -> str:
+        """What the vehicle does while no core is connected: nothing moves, time included."""
+        v = self.vehicle
+        s = v.state
+        speed = math.sqrt(s.vx_flu_mps ** 2 + s.vy_flu_mps ** 2 + s.vz_flu_mps ** 2)
+        where = f"t = {v.t_us / 1e6:.3f} s"
+        if s.z_m <= RESTING_M and speed <= RESTING_M:
+            return f"the vehicle rests on the ground at {where}; time stands still until a core answers"
+        return (f"time stands still at {where} until a core answers, and the vehicle is held as its last core "
+                f"left it: {s.z_m:.2f} m up, moving at {speed:.2f} m/s, its rotors at their last speeds")
+
     def _wait_for_client(self) -> socket.socket:
-        self.say(f"waiting for a core on tcp {self.host}:{self.port}; the vehicle rests on the ground")
+        self.say(f"waiting for a core on tcp {self.host}:{self.port}; {self.waiting_text()}")
         while not self._client_ready.wait(0.2):
             if self._stop.is_set():
                 raise Shutdown
@@ -245,6 +265,8 @@ class LockstepServer:
                 sock = self._wait_for_client() if self._client is None else self._client
                 anchor, anchor_k = time.perf_counter(), k
                 while self.max_ticks is None or k < self.max_ticks:
+                    if self._stopping:  # a tick's boundary: nothing half stepped, half logged or half sent
+                        raise Shutdown
                     state = self.state_message()
                     try:
                         if self.busy_poll:  # the core starts its tick while the sensors are encoded
@@ -296,12 +318,15 @@ class LockstepServer:
         return anchor, anchor_k
 
     def stop(self) -> None:
+        """End the run at the next tick's boundary (or at once, from a wait); safe from a signal handler."""
+        self._stopping = True
         self._stop.set()
 
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
+        self._stopping = True
         self._stop.set()
         if self._listener is not None:  # first, so no core can connect while we shut down
             try:  # wakes the accept thread; close() alone leaves the kernel socket listening

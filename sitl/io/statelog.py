@@ -37,9 +37,9 @@ class StateLog:
             self.flush()
 
     def flush(self) -> None:
-        self._f.write(self._buf)
+        buf, self._buf = self._buf, bytearray()  # taken first: rows are written once, whatever interrupts this
+        self._f.write(buf)
         self._f.flush()
-        self._buf.clear()
 
     def close(self) -> None:
         if not self._f.closed:
