@@ -6,6 +6,12 @@ decisions, turns modes into reference trajectories, runs the events of flight it
 touchdown, auto-disarm), drains the battery and evaluates the failsafes (flightcore.nav.failsafes), all on the
 simulator's clock. What it says goes out as `Event`s (text and MAVLink severity) through `on_event`.
 
+A core that (re)starts while the vehicle is flying — its first state after a (re)start of the clock is airborne
+(`airborne_at_start`: higher than LANDED_Z_M above the ground, or faster than LANDED_VZ_MPS) — takes over in the
+air instead of cutting the motors: armed, flying, holding where it is (AUTO.LOITER), announced; then it holds or
+lands as COM_TAKEOVER_ACT says. PX4 once had this (ARMING_STATE_IN_AIR_RESTORE: its IO co-processor kept the
+motors running through a main-processor reboot and re-armed it); today's PX4 boots disarmed whatever it finds.
+
 Rules follow PX4 where clients depend on them: arming and disarming are idempotent (MAVSDK retries); arming
 needs the vehicle landed and its pre-arm checks passing unless forced; disarming in the air needs force;
 take-off needs an armed, landed vehicle; a mode a vehicle cannot fly now is refused, not half entered.
@@ -36,6 +42,7 @@ AIRBORNE_Z_M = 0.30
 TAKEOFF_REACHED_M = 0.15
 MAX_CHANGE_SPEED_MPS = 20.0
 STOPPED = (0.0, 0.0, 0.0, 0.0)
+TAKEOVER_HOLD, TAKEOVER_LAND = 0, 1  # COM_TAKEOVER_ACT
 
 
 class Event(NamedTuple):
@@ -203,13 +210,18 @@ class Commander:
     """Applies decisions; `reference` is what the controllers track, `armed` whether the motors may run."""
 
     def __init__(self, settings: FlightSettings | None = None, on_event: Callable[[Event], None] | None = None,
-                 start_requests: tuple = (), airframe: Airframe | None = None):
+                 start_requests: tuple = (), airframe: Airframe | None = None,
+                 takeover_action: Callable[[], int] | None = None):
         """`start_requests` are asked for at the first update after every (re)start of the clock — `--hover`
-        is (Arm(), Takeoff(ALT)), so a restarted simulator gets its take-off again. `settings`: the parameters
-        it flies by (FlightSettings.from_params of the vehicle's store); `airframe`: what the battery carries."""
+        is (Arm(), Takeoff(ALT)), so a restarted simulator gets its take-off again; not when the vehicle is found
+        flying then (it is taken over in the air). `settings`: the parameters it flies by
+        (FlightSettings.from_params of the vehicle's store); `airframe`: what the battery carries;
+        `takeover_action()`: what a take-over in the air does next, TAKEOVER_HOLD or TAKEOVER_LAND (the vehicle's
+        COM_TAKEOVER_ACT, read at that moment; default hold)."""
         self.settings = settings or FlightSettings()
         self.on_event = on_event or (lambda event: None)
         self.start_requests = tuple(start_requests)
+        self.takeover_action = takeover_action or (lambda: TAKEOVER_HOLD)
         self.airframe = airframe or Airframe()
         self.mission = MissionExecutor()
         self.reset()
@@ -311,8 +323,11 @@ class Commander:
     def update(self, t_s: float, state: MeasuredState, commands: tuple = STOPPED) -> None:
         """Called at the commander's rate with the measured state and the motor commands of the tick before
         (they drain the battery)."""
-        dt = t_s - self._t if self._state is not None else 0.0
+        first = self._state is None
+        dt = 0.0 if first else t_s - self._t
         self._t, self._state = t_s, state
+        if first and airborne_at_start(state):
+            self._take_over(state)
         while self._pending:
             self.handle(self._pending.pop(0))
         self._detect(t_s, state)
@@ -357,6 +372,17 @@ class Commander:
             self._say("mission complete" + ("; returning" if request == "rtl" else ""))
         if request == "rtl":
             self.handle(SetMode(Mode.AUTO_RTL))
+
+    def _take_over(self, s: MeasuredState) -> None:
+        """The first state after a (re)start is a flying vehicle (a core restarted in the air, or reconnected to its
+        simulator): armed and flying from this very tick, holding where it is, or landing (COM_TAKEOVER_ACT). The
+        start requests (--hover's arm and take-off) are for a vehicle on the ground: dropped. Home stays the local
+        origin: where the vehicle last armed on the ground is not known here."""
+        land = self.takeover_action() == TAKEOVER_LAND
+        self.status = Status(armed=True, mode=Mode.AUTO_LAND if land else Mode.AUTO_LOITER, landed=False)
+        self._act("land" if land else "hold", None)
+        self._pending = [r for r in self._pending if not any(r is q for q in self.start_requests)]
+        self._say(f"taking over in the air at {s.z_m:.1f} m: {'landing' if land else 'holding'}", Severity.WARNING)
 
     def queue(self, request) -> None:
         """Ask for `request` at the next update (for callers that come before the first state)."""
@@ -434,6 +460,15 @@ class Commander:
             self.status = replace(self.status, armed=False)
             self._landed_at = None
             self._say("disarmed after landing")
+
+
+def airborne_at_start(s: MeasuredState) -> bool:
+    """Is a vehicle first seen in this state flying? Higher above the ground (z = 0 of the local frame) than the
+    land detector's LANDED_Z_M, or moving faster than its LANDED_VZ_MPS in any direction: a vehicle resting on the
+    ground reads neither (its estimate's noise is ≈ 1 cm and 2 cm/s), one held in the air by its rotors, or falling,
+    reads one of them. Whether the rotors spin is not in the state the simulator sends (ODOMETRY)."""
+    speed = math.sqrt(s.vx_nwu_mps ** 2 + s.vy_nwu_mps ** 2 + s.vz_nwu_mps ** 2)
+    return s.z_m > LANDED_Z_M or speed > LANDED_VZ_MPS
 
 
 def _route(points: list, t0: float, speeds: list, yaw: float):

@@ -8,6 +8,8 @@ of the wrong type, or that makes no controller (p/q outside (1, 2), an even p) k
 why. The store is written atomically (temporary file + fsync + rename) so a crash never leaves half a file;
 `set` itself never writes: it tells `on_change`, and the core's saver (flightcore.io.params_saver) writes
 the latest values off the loop thread. The PARAM_* protocol that serves it is flightcore.io.mavlink.parameters.
+The temporary files are named `.params-<file name>.<random>` beside the file; those a killed save left behind are
+removed when a store of that file is opened.
 """
 
 from __future__ import annotations
@@ -155,6 +157,9 @@ def _declare(g: GainSet) -> tuple[ParamDef, ...]:
         _real("BAT_LOW_THR", 0.15, 0.05, 0.5, "", "battery share that triggers the low-battery return"),
         _real("SIM_BAT_DRAIN", 600.0, 5.0, 86400.0, "s", "simulated battery: seconds to drain at hover"),
         _real("BAT_CRIT_THR", 0.07, 0.02, 0.4, "", "battery share that triggers the critical landing"),
+        # Ours: PX4 has no in-air take-over today (flightcore.nav.commander says what it once had).
+        _int("COM_TAKEOVER_ACT", 0, 0, 1, "a core that starts with the vehicle flying takes it over, then: "
+             "0 holds, 1 lands"),
     ]
     return tuple(defs)
 
@@ -190,6 +195,9 @@ class ParamStore:
         self.load_warnings: list[str] = []
         self.version = 0  # accepted sets since start: a saver writes when it has not written this one
         self.on_change: Callable[[], None] | None = None  # told after every accepted set
+        self.removed_temps: list[Path] = []  # what a killed save had left, removed at opening
+        if self.path is not None:
+            self._remove_stale_temps()
         if self.path is not None and self.path.exists():
             self._load()
 
@@ -271,7 +279,7 @@ class ParamStore:
         values = self.values if values is None else values
         changed = {n: v for n, v in values.items() if v != self.by_name[n].default}
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".params-", dir=self.path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=self._temp_prefix(), dir=self.path.parent)
         try:
             with os.fdopen(fd, "w") as f:
                 json.dump({"format": "flightstack-params-1", "values": changed}, f, indent=1, sort_keys=True)
@@ -281,6 +289,32 @@ class ParamStore:
         except BaseException:
             os.unlink(tmp)
             raise
+
+    def _temp_prefix(self) -> str:
+        """The temporary files of this store's saves: named after its file, so that the stores of other files in
+        the same directory (a fleet's NAME-k.json) never take them for their own."""
+        return f".params-{self.path.name}."
+
+    def _remove_stale_temps(self) -> None:
+        """Temporary files of saves that never finished (a kill -9 between the write and the rename): this
+        file's own, and those of the earlier naming (`.params-` + tempfile's 8 characters, no file name), which
+        named no file."""
+        try:
+            found = list(self.path.parent.glob(".params-*"))
+        except OSError:
+            return
+        prefix = self._temp_prefix()
+        for temp in found:
+            rest = temp.name[len(".params-"):]
+            if temp.name.startswith(prefix) or (len(rest) == 8 and "." not in rest):
+                try:
+                    temp.unlink()
+                    self.removed_temps.append(temp)
+                except OSError:
+                    pass
+        if self.removed_temps:
+            self.load_warnings.append(f"removed {len(self.removed_temps)} temporary file(s) of an interrupted save "
+                                      f"beside {self.path.name}")
 
     def _load(self) -> None:
         """Values from the file, each validated like a SET; what is refused is reported and skipped."""

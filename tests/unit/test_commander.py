@@ -6,6 +6,8 @@ import pytest
 
 from flightcore.control.controllers.presets import GAIN_SETS
 from flightcore.nav.commander import (
+    TAKEOVER_HOLD,
+    TAKEOVER_LAND,
     Arm,
     Commander,
     Conditions,
@@ -14,6 +16,7 @@ from flightcore.nav.commander import (
     SetMode,
     Status,
     Takeoff,
+    airborne_at_start,
     decide,
 )
 from flightcore.tick import FlightCore
@@ -166,3 +169,60 @@ def test_home_is_where_it_last_armed_and_the_return_goes_there():
     c.handle(SetMode(Mode.AUTO_RTL))
     v, core = fly(c, 12.0, v, core)
     assert c.status.landed and math.hypot(v.state.x_m - 3.0, v.state.y_m - 1.0) < 0.15
+
+
+# --- a core (re)started while the vehicle flies takes over in the air ------------------------------------
+
+
+def flying_at(alt: float):
+    """A vehicle its first core took off to `alt` and held there (the core then dies: the vehicle is left as is)."""
+    v, _ = fly(Commander(start_requests=(Arm(), Takeoff(alt))), alt / 1.5 + 3.0)
+    assert v.state.z_m == pytest.approx(alt, abs=0.05)
+    return v
+
+
+@pytest.mark.parametrize("action,mode,words", [(TAKEOVER_HOLD, Mode.AUTO_LOITER, "holding"),
+                                               (TAKEOVER_LAND, Mode.AUTO_LAND, "landing")])
+def test_a_core_started_with_the_vehicle_flying_takes_over_in_the_air(action, mode, words):
+    v = flying_at(5.0)
+    c = Commander(takeover_action=lambda: action)  # a new core: nothing of the first one's state
+    core = FlightCore("ntsmc", GAIN_SETS["realistic"], Airframe(), c, thrust_reversible=False)
+    rec = core.tick(v.t_us, v.measured_state())
+    assert rec.armed and rec.commands != (0.0, 0.0, 0.0, 0.0), "the motors were cut at the first tick"
+    assert c.status == Status(armed=True, mode=mode, landed=False)
+    assert said(core) == [f"taking over in the air at 5.0 m: {words}"]
+    lowest = []
+    v, core = fly(c, 4.0, v, core, after=lambda veh, _: lowest.append(veh.state.z_m))
+    if action == TAKEOVER_HOLD:
+        assert max(abs(z - 5.0) for z in lowest) < 0.1, f"the hold strays to {min(lowest):.2f} … {max(lowest):.2f} m"
+        assert c.armed and c.status.mode is Mode.AUTO_LOITER
+    else:
+        v, core = fly(c, 14.0, v, core)  # 5 m down at MPC_LAND_SPEED's peak (a minimum-jerk descent), then 2 s
+        assert v.state.z_m < 0.05 and c.status.landed and not c.armed, c.status  # landed, then disarmed
+        assert "landed" in said(core) and "disarmed after landing" in said(core)
+
+
+def test_a_take_over_drops_the_start_requests_of_a_vehicle_on_the_ground():
+    v = flying_at(3.0)
+    c = Commander(start_requests=(Arm(), Takeoff(8.0)))  # --hover 8, restarted while the vehicle flies at 3 m
+    v, core = fly(c, 2.0, v)
+    assert said(core) == ["taking over in the air at 3.0 m: holding"]  # no "already armed", no refused take-off
+    assert c.status.mode is Mode.AUTO_LOITER and v.state.z_m == pytest.approx(3.0, abs=0.1)
+    c.reset()  # a restart of the clock with the vehicle on the ground again: the start requests are back
+    c.update(0.0, MeasuredState(*(0.0,) * 12))
+    assert c.status.mode is Mode.AUTO_TAKEOFF and c.armed
+
+
+@pytest.mark.parametrize("z,vz,vx,airborne", [
+    (0.0, 0.0, 0.0, False),  # resting on the ground
+    (0.01, 0.02, -0.02, False),  # … as a noisy estimate reads it (≈ 1 cm, 2 cm/s)
+    (0.2, 0.0, 0.0, True),  # held 20 cm up
+    (0.05, -0.5, 0.0, True),  # falling, about to hit the ground
+    (0.0, 0.0, 0.3, True),  # sliding along it
+])
+def test_airborne_at_start_is_height_or_speed(z, vz, vx, airborne):
+    s = MeasuredState(0.0, 0.0, z, vx, 0.0, vz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert airborne_at_start(s) is airborne
+    c = Commander()
+    c.update(0.0, s)
+    assert c.armed is airborne

@@ -175,4 +175,24 @@ def test_the_file_is_whole_after_a_kill_9_in_the_middle_of_writing(tmp_path):
         proc.stdout.close()
         data = json.loads(path.read_text())  # whole, valid JSON: the last complete write
         assert 2.0 <= data["values"].get("RTL_RETURN_ALT", 30.0) <= 101.0
-        assert ParamStore(path).load_warnings == []
+        store = ParamStore(path)  # what the killed save left behind is removed, and nothing else is said
+        assert [w for w in store.load_warnings if "temporary file" not in w] == []
+        assert not list(tmp_path.glob(".params-*")), "a killed save's temporary file outlived the next opening"
+
+
+def test_opening_removes_the_temporary_files_of_killed_saves_and_only_its_own(tmp_path):
+    path = tmp_path / "params-0.json"
+    ParamStore(path).save()
+    own = [tmp_path / f".params-params-0.json.{tag}" for tag in ("a1b2c3d4", "zz_9")]  # a kill -9 before the rename
+    legacy = tmp_path / ".params-k3j_x9a0"  # the earlier naming: no file name in it
+    other = tmp_path / ".params-params-1.json.q8w7e6r5"  # a fleet's other vehicle, mid-save in the same directory
+    for f in (*own, legacy, other):
+        f.write_text('{"format": "flightstack-par')
+    store = ParamStore(path)
+    assert sorted(store.removed_temps) == sorted([*own, legacy])
+    assert other.exists(), "the temporary file of another store's save was taken for this one's"
+    assert store.load_warnings == [f"removed 3 temporary file(s) of an interrupted save beside {path.name}"]
+    assert json.loads(path.read_text())["format"] == "flightstack-params-1"  # the file itself untouched
+    store.set("RTL_RETURN_ALT", 12.0)
+    store.save()
+    assert {f.name for f in tmp_path.iterdir()} == {path.name, other.name}  # a save leaves no temporary file
