@@ -10,16 +10,18 @@ import gc
 import json
 import math
 import os
-import signal
 import sys
+import time
+import traceback
 from pathlib import Path
 
 from flightcore.control.controllers import CONTROLLER_NAMES
 from flightcore.control.controllers.presets import GAIN_SETS
 from flightproto.ports import instance_error, mavlink_links, sysid
 from flightproto.process import (
-    Stop,
+    EXIT_DEADLINE_S,
     add_zenoh_options,
+    arm_exit_deadline,
     check_zenoh,
     choice_error,
     cpu_error,
@@ -29,6 +31,7 @@ from flightproto.process import (
     leave_now,
     parse_home,
     pin_cpu,
+    stop_requested,
 )
 
 
@@ -89,13 +92,25 @@ def check_args(args) -> str | None:
     ) or check_zenoh(args)  # last: it may try to reach a router
 
 
+EXIT_CRASH = 1  # an error: its traceback is printed
+
+
 def run(args) -> int:
+    """Exit codes: 0 after a stop signal (SIGTERM, SIGINT, SIGHUP); 3 when the simulator went away with
+    `--exit-on-sim-loss`; 1 after an error (its traceback printed); 2 for bad arguments, a port or a file it cannot
+    use. Every way out closes the files first (parameters, the tick log and its END record, the .tlog), then the
+    links and zenoh, and ends with os._exit: the process is gone within flightproto.process.EXIT_DEADLINE_S of a
+    stop signal (or of the start of its clean-up) whatever is still waiting — a zenoh session that will not close,
+    a thread of zenoh's that threading's shutdown would wait for forever."""
     from flightcore.io.loop import CoreLoop
     from flightcore.io.simlink import SimLink
     from flightcore.nav.commander import Arm, Commander, Takeoff
     from flightcore.tick import FlightCore
     from flightmath.airframe import Airframe
 
+    # From here on a stop signal ends the loop at a tick's boundary (before, its default action ends the process).
+    on_stop: list = []
+    install_stop_handlers(lambda name: [stop() for stop in on_stop], EXIT_DEADLINE_S, "core")
     err = check_args(args)
     home = None
     if err is None:
@@ -121,10 +136,12 @@ def run(args) -> int:
 
     saver = ParamSaver(params)  # a PARAM_SET is written off the loop thread; a clean stop flushes
     # --hover: arm and take off at the first state after every (re)start of the clock, then hold. The commander
-    # flies by the stored parameters, MAVLink or not.
+    # flies by the stored parameters, MAVLink or not. A vehicle found flying is taken over in the air instead,
+    # and then held or landed as COM_TAKEOVER_ACT says (read at that moment).
     airframe = Airframe()
     commander = Commander(FlightSettings.from_params(params.get), airframe=airframe,
-                          start_requests=(Arm(), Takeoff(args.hover)) if args.hover is not None else ())
+                          start_requests=(Arm(), Takeoff(args.hover)) if args.hover is not None else (),
+                          takeover_action=lambda: int(params.get("COM_TAKEOVER_ACT")))
     core = FlightCore(args.controller, GAIN_SETS[args.config], airframe, commander,
                       thrust_reversible=args.config == "paper")
     from flightcore.io.flightlog import FlightLog
@@ -139,62 +156,122 @@ def run(args) -> int:
             print(f"core: MAVLink on udp {gcs.local} → {gcs.remote} (GCS), {api.local} → {api.remote} (API) and "
                   f"{onboard.local} → {onboard.remote} (onboard); GCS traffic logged to {tlog}", file=sys.stderr)
         except OSError as e:
+            saver.close()
             return _leave(session, fail("core", str(e)))
     try:  # the core's own 1 kHz log, every run, next to the .tlog and named as it is
         meta = {"instance": args.instance, "controller": args.controller, "config": args.config,
                 "hover_m": args.hover, "tick_us": 1000, "tlog": tlog.name if tlog else None}
         flog = FlightLog((tlog or new_tlog_path(log_dir)).with_suffix(".corelog"), meta=meta)
     except OSError as e:
+        saver.close()
         if face is not None:
             face.close()
         return _leave(session, fail("core", f"cannot write the tick log: {e}"))
     print(f"core: each tick logged to {flog.path}", file=sys.stderr)
-    loop = CoreLoop(core, SimLink(args.instance, args.sim_host), args.exit_on_sim_loss, busy_poll=args.busy_poll,
-                    face=face, flog=flog, label=f"sysid {sysid(args.instance)}")
+    link = SimLink(args.instance, args.sim_host)
+    loop = CoreLoop(core, link, args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face, flog=flog,
+                    label=f"sysid {sysid(args.instance)}")
     telemetry = None
     if session is not None:
         telemetry = loop.telemetry = start_telemetry(args, session, loop, face, home)
-    install_stop_handlers()
+    link.on_idle = SimLossBeacon(link, core, face, telemetry)
+    on_stop += [loop.stop, link.interrupt]
     gc.freeze()  # start-up objects out of the collector's way: old-generation passes pause ≈ 1 ms
     code = 0
-    session_closed = True
     try:
-        code = loop.run()
-    except Stop:
-        pass
+        if stop_requested() is None:  # none came while it was being set up
+            code = loop.run()
+    except Exception:
+        traceback.print_exc()
+        code = EXIT_CRASH
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second stop must not cut the clean-up short
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        try:
-            saver.close()  # the latest parameters on disk, first: nothing below may keep them from it
-        finally:
-            loop.link.close()
-            flog.close()  # pending records and the END record: a log of a clean stop is whole
+        arm_exit_deadline("core", code)  # (a stop signal armed it already: the first arming stands)
+        _close("the parameter file", saver.close)  # the latest values on disk first: nothing may keep them from it
+        _close("the simulator link", loop.link.close)
+        _close("the tick log", flog.close)  # pending records and the END record: a log of a clean stop is whole
         if face is not None:
-            face.close()
-        if telemetry is not None:
-            session_closed = telemetry.close()
-        loop.say(f"stopped; {loop.stats.text()}; non-finite outputs {core.nonfinite}")
+            _close("the MAVLink links", face.close)  # the .tlog with them
+        _close("the stderr", lambda: loop.say(f"stopped; {loop.stats.text()}; non-finite outputs {core.nonfinite}"))
         if args.stats:
-            import numpy as np
-
-            summary = {**loop.stats.summary(), "nonfinite_outputs": core.nonfinite}
-            args.stats.write_text(json.dumps(summary, indent=2) + "\n")
-            np.save(args.stats.with_suffix(".periods.npy"), loop.stats.periods_us())
-    if not session_closed:  # every file is closed: leave without waiting for zenoh's 10 s close
-        leave_now(code)
-    return code
+            _close("the statistics", lambda: write_stats(args.stats, loop, core))
+        if telemetry is not None:
+            _close("the telemetry", telemetry.close)
+    leave_now(code)  # every file is closed: nothing left for the interpreter's own shutdown to wait for
 
 
 def _leave(session, code: int) -> int:
-    """Close a zenoh session on the way out; one that will not close (see flightproto.zenoh_session) makes
-    the process exit at once with `code`, its output flushed."""
+    """Close a zenoh session on the way out (a set-up that failed); one that will not close (see
+    flightproto.zenoh_session) makes the process exit at once with `code`, its output flushed."""
     if session is not None:
         from flightproto.zenoh_session import close_session
 
         if not close_session(session):
             leave_now(code)
     return code
+
+
+def _close(what: str, close) -> None:
+    """One step of the clean-up; a failure is said and does not keep the next steps from running."""
+    try:
+        close()
+    except Exception as e:
+        try:
+            print(f"core: closing {what} failed ({type(e).__name__}: {e})", file=sys.stderr, flush=True)
+        except (OSError, ValueError):  # stderr itself is gone (its reader died): nothing to tell
+            pass
+
+
+def write_stats(path: Path, loop, core) -> None:
+    import numpy as np
+
+    summary = {**loop.stats.summary(), "nonfinite_outputs": core.nonfinite}
+    path.write_text(json.dumps(summary, indent=2) + "\n")
+    np.save(path.with_suffix(".periods.npy"), loop.stats.periods_us())
+
+
+class SimLossBeacon:
+    """What the vehicle says while no simulator state flows (flightcore.io.simlink calls it while it waits, at
+    least every IDLE_S): a HEARTBEAT every HEARTBEAT_S of wall clock on every link, with system_status
+    MAV_STATE_CRITICAL — the vehicle is there but senses and commands nothing (PX4 in lockstep would simply block
+    and fall silent; PX4 sends MAV_STATE_CRITICAL for an armed vehicle in failsafe) — and, once per loss of a
+    simulator it flew with, a STATUSTEXT (CRITICAL) that says so, on MAVLink and zenoh. Base and custom mode are the
+    commander's as they were."""
+
+    HEARTBEAT_S = 1.0
+
+    def __init__(self, link, core, face, telemetry):
+        from pymavlink.dialects.v20 import common as mavlink
+
+        self.link, self.core, self.face, self.telemetry = link, core, face, telemetry
+        self.critical = mavlink.MAV_STATE_CRITICAL
+        self.severity = mavlink.MAV_SEVERITY_CRITICAL
+        self.beats = 0
+        self.errors = 0  # heartbeats that could not be sent (a link's socket refused)
+        self._next = 0.0
+        self._announced = 0  # the link's connection count at the last loss said
+
+    def __call__(self) -> None:
+        now = time.monotonic()
+        link, face = self.link, self.face
+        if face is not None and now >= self._next:
+            self._next = now + self.HEARTBEAT_S
+            try:
+                beat = face.streams.build("HEARTBEAT", face.record)
+                beat.system_status = self.critical
+                face.send_all(beat)
+                self.beats += 1
+            except Exception:  # a link's socket error costs one heartbeat, never the wait
+                self.errors += 1
+        if not link.connected and link.connections > self._announced:
+            self._announced = link.connections
+            text = f"simulator lost: waiting for it on tcp {link.host}:{link.port}; the vehicle's time stands still"
+            try:
+                if face is not None:
+                    face.statustext(text, self.severity)  # the face tells the telemetry too
+                elif self.telemetry is not None:
+                    self.telemetry.event(self.core.last_t_us or 0, text, self.severity)
+            except Exception:
+                self.errors += 1
 
 
 def start_telemetry(args, session, loop, face, origin):

@@ -5,12 +5,23 @@ against pymavlink's ≈ 10 µs). Frames are cut from the byte stream by their MA
 signature flag); HIL_SENSOR / HIL_GPS frames are kept as bytes and decoded by pymavlink only when someone
 reads them (a HIL_SENSOR decode costs ≈ 8 µs, a tenth of a lockstep tick).
 Anything that does not start with a MAVLink 2 frame marker goes to pymavlink's own resynchronising parser.
+
+Connecting (docs/architecture.md, "Restarts"): attempts back off exponentially (BACKOFF_FIRST_S doubling up to
+BACKOFF_MAX_S; a connection that lasted CONNECTED_OK_S resets it), and a connection counts only once the peer has
+shown itself a simulator by its first state (within HELLO_S). A port held by another program, or a simulator that
+already has a core (it closes a second one at once), is said so — each reason once, and again at most
+every REPEAT_S with the number of attempts since — instead of a connect and a loss per attempt. While no state
+flows (no simulator, or one that has stalled) `on_idle` is called at least every IDLE_S of wall clock: the core
+heartbeats from there. `interrupt` (a stop) ends every wait at once.
 """
 
 from __future__ import annotations
 
+import math
 import socket
+import sys
 import time
+from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -23,20 +34,40 @@ _ODOMETRY = mavlink.MAVLINK_MSG_ID_ODOMETRY
 _HIL_SENSOR = mavlink.MAVLINK_MSG_ID_HIL_SENSOR
 _HIL_GPS = mavlink.MAVLINK_MSG_ID_HIL_GPS
 
+BACKOFF_FIRST_S = 0.1  # the wait before the second attempt …
+BACKOFF_MAX_S = 2.0  # … doubling up to this
+CONNECTED_OK_S = 1.0  # a connection that lasted this long was a simulator's: the next loss retries at once
+HELLO_S = 2.0  # a simulator sends its first tick within ≈ 0.2 s of accepting; a peer silent this long is not one
+IDLE_S = 0.25  # on_idle at least this often while no state flows (it paces itself: the heartbeat is 1 Hz)
+REPEAT_S = 30.0  # the same reason for not connecting is said again at most this often
+SLICE_S = 0.1  # waits are cut in slices this long, so that a stop ends them at once
+
 
 class SimLinkClosed(Exception):
     pass
 
 
 class SimLink:
-    def __init__(self, instance: int = 0, host: str = "127.0.0.1"):
+    def __init__(self, instance: int = 0, host: str = "127.0.0.1", say: Callable[[str], None] | None = None):
+        """`say`: where the reasons for not connecting go (one line each; default stderr, as the loop's lines)."""
         self.host, self.port = host, sim_port(instance)
         self.mav = new_mavlink(1 + instance, 1)
         self.sock: socket.socket | None = None
         self.bad_frames = 0
+        self.attempts = 0  # connection attempts, since start
+        self.connections = 0  # of them, to a simulator
+        self.on_idle: Callable[[], None] | None = None  # while no state flows, at least every IDLE_S
+        self.say = say or (lambda text: print(f"core: {text}", file=sys.stderr, flush=True))
         self._pending = bytearray()
+        self._early: list = []  # the states that came with the greeting, for the first states()
         self._sensor_frame: bytes | None = None
         self._gps_frame: bytes | None = None
+        self._backoff_s = 0.0  # the wait before the next attempt, from the last one's start
+        self._last_attempt = -math.inf
+        self._connected_at: float | None = None
+        self._said: tuple[str, float] | None = None  # (reason, when) of the last reason said
+        self._unsaid = 0  # attempts that failed for the reason said, since it was said
+        self._interrupted = False
 
     @property
     def sensor(self):
@@ -60,28 +91,128 @@ class SimLink:
         setattr(self, attr, msg)
         return msg
 
+    @property
+    def connected(self) -> bool:
+        return self.sock is not None
+
+    def interrupt(self) -> None:
+        """A stop: every wait (the back-off, the greeting, a stalled simulator) ends at once, and no new attempt is
+        made. Safe from a signal handler."""
+        self._interrupted = True
+
     def connect(self, timeout_s: float = 0.5) -> bool:
-        """One attempt; True when connected."""
+        """One attempt, after the back-off the failed ones before it have earned; True once the peer has sent its
+        first state. A peer that is no simulator is said so (see the module's docstring) and closed."""
+        if not self._wait_until(self._last_attempt + self._backoff_s) or self._interrupted:
+            return False
+        self._last_attempt = time.monotonic()
+        self.attempts += 1
         try:
             s = socket.create_connection((self.host, self.port), timeout=timeout_s)
-        except OSError:
+        except OSError:  # nobody listens (yet): the loop says once that it waits
+            self._failed(None)
             return False
         s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        s.settimeout(None)
         self.sock = s
         self.mav = new_mavlink(self.mav.srcSystem, self.mav.srcComponent)  # no half frame from a past link
         self._pending.clear()
+        self._early = []
+        why = self._greet()
+        if why is not None:
+            self._drop()
+            self._failed(why)
+            return False
+        s.settimeout(None)
+        self.connections += 1
+        self._connected_at = time.monotonic()
+        self._said, self._unsaid = None, 0
         return True
 
-    def close(self) -> None:
+    def _greet(self) -> str | None:
+        """Wait for the peer's first state → None, or why the peer is no simulator of ours."""
+        peer = f"tcp {self.host}:{self.port}"
+        deadline = time.monotonic() + HELLO_S
+        received = 0
+        while not self._interrupted:
+            self._idle()
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            self.sock.settimeout(min(left, SLICE_S))
+            try:
+                data = self.sock.recv(65536)
+            except TimeoutError:
+                continue
+            except OSError as e:
+                return f"{peer} broke the connection before sending a state ({e.strerror or e})"
+            if not data:
+                return (f"{peer} accepted the connection and closed it before sending a state: another core is "
+                        f"connected to that simulator, or another program holds its port")
+            received += len(data)
+            self._early = self._frames(data)
+            if self._early:
+                return None
+        if self._interrupted:
+            return "stopped"
+        if received:
+            return (f"{peer} sent {received} bytes in {HELLO_S:g} s but no simulator state: another program holds "
+                    f"the simulator's port")
+        return f"{peer} accepted the connection but sent nothing in {HELLO_S:g} s: another program holds the port?"
+
+    def _failed(self, why: str | None) -> None:
+        """An attempt that got no simulator: the next waits longer; `why` (None: nobody listened) is said once."""
+        self._backoff_s = min(BACKOFF_MAX_S, max(BACKOFF_FIRST_S, 2.0 * self._backoff_s))
+        if why is None or why == "stopped":
+            return
+        now = time.monotonic()
+        said = self._said
+        if said is not None and said[0] == why and now - said[1] < REPEAT_S:
+            self._unsaid += 1
+            return
+        again = f" ({self._unsaid} more attempts since it was last said)" if said and said[0] == why else ""
+        self.say(f"{why}{again}; trying again every {BACKOFF_MAX_S:g} s at most")
+        self._said, self._unsaid = (why, now), 0
+
+    def _wait_until(self, when: float) -> bool:
+        """Sleep until `when` (monotonic) in slices, calling on_idle; False if interrupted."""
+        while not self._interrupted:
+            self._idle()
+            left = when - time.monotonic()
+            if left <= 0:
+                return True
+            time.sleep(min(left, SLICE_S))
+        return False
+
+    def _idle(self) -> None:
+        if self.on_idle is not None:
+            self.on_idle()
+
+    def _drop(self) -> None:
         if self.sock is not None:
             self.sock.close()
             self.sock = None
 
+    def close(self) -> None:
+        """Close the connection. One that did not last CONNECTED_OK_S (a peer that sends a state, then leaves)
+        counts as a failed attempt, so that even such a peer cannot make the core reconnect in a tight loop."""
+        if self._connected_at is not None:
+            if time.monotonic() - self._connected_at >= CONNECTED_OK_S:
+                self._backoff_s = 0.0
+            else:
+                self._backoff_s = min(BACKOFF_MAX_S, max(BACKOFF_FIRST_S, 2.0 * self._backoff_s))
+            self._connected_at = None
+        self._drop()
+
     def states(self, timeout_s: float = 0.5, busy_poll: bool = False):
         """Wait for the next bytes → [(time_usec, measured state), …] in arrival order ([] on timeout).
 
-        `busy_poll` spins on a non-blocking socket instead of sleeping in recv (see sitl.io.lockstep)."""
+        `busy_poll` spins on a non-blocking socket instead of sleeping in recv (see sitl.io.lockstep). A timeout
+        (a stalled simulator) calls on_idle; an interrupt (a stop) makes the next call return [] at once."""
+        if self._early:
+            early, self._early = self._early, []
+            return early
+        if self._interrupted:
+            return []
         try:
             if busy_poll:
                 data = self._spin_recv(timeout_s)
@@ -89,6 +220,7 @@ class SimLink:
                 self.sock.settimeout(timeout_s)
                 data = self.sock.recv(65536)
         except TimeoutError:
+            self._idle()
             return []
         except OSError as e:
             raise SimLinkClosed(str(e)) from None

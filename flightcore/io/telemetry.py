@@ -29,6 +29,7 @@ RECORD_PERIOD_S = 0.02  # state, setpoint and control at most 50 Hz (wall clock)
 STATUS_PERIOD_S = 0.2
 MISSION_PERIOD_S = 1.0
 QUEUE_MAX = 256
+JOIN_S = 0.5  # how long a stop waits for the publisher thread (it wakes at least every 0.5 s)
 _NAN4 = (math.nan,) * 4
 
 
@@ -107,11 +108,12 @@ class TelemetryPublisher:
         self._wake.set()
 
     def close(self) -> bool:
-        """Stop the thread and close the session; False if the session would not close in time (see
-        flightproto.zenoh_session.close_session)."""
+        """Stop the thread and close the session, in about a second at most (the core's whole stop has
+        flightproto.process.EXIT_DEADLINE_S); False if the session would not close in time (see
+        flightproto.zenoh_session.close_session). What is still queued is dropped: a stop does not wait for it."""
         self._running = False
         self._wake.set()
-        self._thread.join(timeout=2.0)
+        self._thread.join(timeout=JOIN_S)  # a daemon thread: one stuck in a put is left behind, not waited for
         try:
             self._queryable.undeclare()
             for p in self._pubs.values():
