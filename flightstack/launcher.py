@@ -1,14 +1,19 @@
 """`flightstack up`: the simulator, the flight core and the ground station as child processes, stopped together.
 
 Children run in their own session, so a Ctrl-C reaches only the launcher, which then stops them in
-order (ground station, core, then simulator). Each child also asks the kernel for SIGTERM when its parent dies
+order (ground station and cores, then simulators). Each child also asks the kernel for SIGTERM when its parent dies
 (PR_SET_PDEATHSIG), so even a launcher killed with SIGKILL leaves no orphan behind. When one child exits
 on its own, the launcher reports it and stops the other.
+
+Exit codes: 0 after SIGINT, SIGTERM or SIGHUP (a closed terminal), or when every simulator has finished its
+`--duration`; 1 when a simulator or a core died on its own; 2 for bad arguments or taken ports. A stop takes at most
+STOP_BUDGET_S: each child is gone within its own deadline (flightproto.process.EXIT_DEADLINE_S), and whatever is
+still there when the budget is spent is killed. `up` itself does not die with its own parent (a shell that `nohup`
+or `setsid` left): it is the top of its tree.
 """
 
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import subprocess
@@ -17,14 +22,11 @@ import time
 from dataclasses import dataclass
 
 from flightproto.ports import MAX_INSTANCE, instance_error, mavlink_links, port_free, sim_port, sysid, vehicle_ports
+from flightproto.process import die_with_parent
 
 PLACEMENTS = ("auto", "same", "split", "split-spin", "none")
-STOP_GRACE_S = 3.0
-
-
-def _die_with_parent() -> None:  # runs in the child between fork and exec
-    libc = ctypes.CDLL("libc.so.6", use_errno=True)
-    libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+STOP_BUDGET_S = 1.8  # a whole stop: the children's own deadlines are shorter; what is left then is killed
+FIRST_GROUP_S = 1.0  # the simulators are stopped once the cores have gone, or after this at the latest
 
 
 @dataclass
@@ -161,8 +163,9 @@ class Launcher:
         print(f"up: {text}", file=self.out, flush=True)
 
     def start(self) -> None:
+        me = os.getpid()
         for c in self.children:
-            c.proc = subprocess.Popen(c.argv, start_new_session=True, preexec_fn=_die_with_parent)
+            c.proc = subprocess.Popen(c.argv, start_new_session=True, preexec_fn=lambda: die_with_parent(me))
 
     def watch(self) -> int:
         """Until a child exits or a stop is asked for → exit code."""
@@ -192,21 +195,32 @@ class Launcher:
         return 0
 
     def stop_all(self) -> None:
-        """Ground station and cores first, all at once, then the simulators: a simulator must not see its
-        core vanish mid-tick (it would report a stall)."""
-        first = [c for c in self.children if not c.name.startswith("sitl")]
-        for group in (first, [c for c in self.children if c.name.startswith("sitl")]):
-            running = [c for c in group if c.proc is not None and c.proc.poll() is None]
-            for c in running:
+        """Ground station and cores first, all at once, then the simulators once the cores have gone (a simulator
+        should see its core leave, not stop under it), all within STOP_BUDGET_S; whatever is left then is killed."""
+        start = time.monotonic()
+        live = [c for c in self.children if c.proc is not None and c.proc.poll() is None]
+        first = [c for c in live if not c.name.startswith("sitl")]
+        for c in first:
+            c.proc.terminate()
+        _wait_all([c for c in first if c.name != "gcs"], start + FIRST_GROUP_S)  # the page need not be waited for
+        for c in live:
+            if c not in first:
                 c.proc.terminate()
-            deadline = time.monotonic() + STOP_GRACE_S
-            for c in running:
-                try:
-                    c.proc.wait(max(0.0, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    self.say(f"{c.name} did not stop in {STOP_GRACE_S:.0f} s; killing it")
-                    c.proc.kill()
-                    c.proc.wait()
+        _wait_all(live, start + STOP_BUDGET_S)
+        for c in live:
+            if c.proc.poll() is None:
+                self.say(f"{c.name} did not stop in {STOP_BUDGET_S:g} s; killing it")
+                c.proc.kill()
+                c.proc.wait()
+
+
+def _wait_all(children: list[Child], until: float) -> None:
+    """Until each of them has exited (and is reaped), or `until` (monotonic) has come."""
+    for c in children:
+        try:
+            c.proc.wait(max(0.0, until - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            return
 
 
 def check_up_args(args) -> str | None:
@@ -256,8 +270,8 @@ def run_up(args) -> int:
     def on_signal(signum, frame):
         launcher.stopping = True
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, on_signal)
     launcher.start()
     placement = resolve_placement(args.placement, args.speed, args.vehicles)
     sim_cpu, core_cpu = _cpus(placement)
