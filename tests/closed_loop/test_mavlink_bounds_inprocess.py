@@ -251,7 +251,8 @@ def test_set_message_interval_refuses_nan_inf_and_heartbeat_and_keeps_the_rate(f
                              (M.MAVLINK_MSG_ID_ATTITUDE, -math.inf), (NAN, 1000.0), (math.inf, 1000.0),
                              (M.MAVLINK_MSG_ID_HEARTBEAT, -1)):
         assert api.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval).result == DENIED, (msg_id, interval)
-        assert "message interval" in api.text(lambda t: "message interval" in t)
+        text = api.text(lambda t: "message interval" in t)
+        assert text.isascii(), text  # as pymavlink decodes it
     api.drain()
     v.run(2.0)
     kinds = [m.get_type() for m in api.drain()]

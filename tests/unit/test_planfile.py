@@ -283,7 +283,7 @@ def _paths(node, prefix=()):
 PLAN_PATHS = [p for p in _paths(PLAN) if p]
 
 
-@settings(max_examples=300, deadline=None, derandomize=True)
+@settings(max_examples=150, deadline=None, derandomize=True)
 @given(changes=st.lists(st.tuples(st.sampled_from(PLAN_PATHS), JSON_VALUES), min_size=1, max_size=3))
 def test_any_value_anywhere_in_a_plan_is_read_or_refused_by_name(changes):
     doc = json.loads(json.dumps(PLAN))

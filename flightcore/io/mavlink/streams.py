@@ -82,7 +82,7 @@ class Streams:
         if name == "HEARTBEAT":
             return "message interval: HEARTBEAT's rate is fixed at 1 Hz"
         if not math.isfinite(interval_us):
-            return f"message interval: {interval_us} µs is not a finite number"
+            return f"message interval: {interval_us} us is not a finite number"  # ASCII: pymavlink reads it so
         self.interval_us[name] = (_default_us(name) if interval_us == 0 else -1 if interval_us < 0
                                   else max(1, int(min(interval_us, 2**31))))  # 0 < interval < 1 µs is not "off"
         return None
