@@ -54,6 +54,8 @@ def secrets(tmp_path_factory) -> Path:
 def router_config(secrets: Path, port: int, access_control: bool = True):
     config = zenoh.Config.from_file(str(DOCKER / "zenoh.json5"))
     config.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    shipped = json.loads(config.get_json("transport/auth/usrpwd/dictionary_file"))
+    assert shipped, "docker/zenoh.json5 names no users file: its router would take anyone"
     config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(secrets / "users")))
     config.insert_json5("adminspace/enabled", "true")  # zenohd turns it on whatever its config says
     if not access_control:
