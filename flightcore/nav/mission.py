@@ -15,13 +15,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from flightmath.frames import ned_to_nwu, yaw_ned_to_nwu
+from flightcore.nav import bounds
+from flightmath.frames import ned_to_nwu, wrap_pi, yaw_ned_to_nwu
 from flightmath.geo import Home, geodetic_to_ned
 from flightproto import mission_items as M
 
 MAX_ITEMS = 2000
-MAX_DISTANCE_M = 10_000.0  # from home: further is a mistake in the file, not a flight plan
-MAX_ALTITUDE_M = 500.0
+MAX_DISTANCE_M = bounds.MAX_DISTANCE_M  # from home: further is a mistake in the file, not a flight plan
+MAX_ALTITUDE_M = bounds.MAX_ALTITUDE_M
 MAX_HOLD_S = 3600.0
 MAX_SPEED_MPS = 20.0
 
@@ -118,23 +119,19 @@ def parse_item(w: WireItem, home: Home, fence_hor_m: float = 0.0, fence_ver_m: f
     yaw = None
     if kind in ("waypoint", "takeoff", "land", "loiter") and not math.isnan(w.param4):
         if not (math.isfinite(w.param4) and -360.0 <= w.param4 <= 360.0):
-            return Rejection(M.MAV_MISSION_INVALID_PARAM4, f"{where}: yaw {w.param4}° is outside [-360, 360]")
-        yaw = yaw_ned_to_nwu(math.radians(w.param4))
+            return Rejection(M.MAV_MISSION_INVALID_PARAM4, f"{where}: yaw {w.param4} deg is outside [-360, 360]")
+        yaw = wrap_pi(yaw_ned_to_nwu(math.radians(w.param4)))
 
     xy, z, problem = _position(kind, w, home)
     if problem is not None:
         return problem
-    if xy is not None:
-        dist = math.hypot(*xy)
-        limit = min(MAX_DISTANCE_M, fence_hor_m) if fence_hor_m > 0 else MAX_DISTANCE_M
-        if dist > limit:
-            return Rejection(M.MAV_MISSION_DENIED, f"{where}: {dist:.0f} m from home, beyond {limit:g} m")
+    limits = bounds.Limits((0.0, 0.0, 0.0), fence_hor_m, fence_ver_m)  # the mission's frame: home at its origin
+    if xy is not None and (problem := bounds.horizontal(xy, limits)):
+        return Rejection(M.MAV_MISSION_DENIED, f"{where}: {problem}")
     if z is not None and kind != "land":
-        top = min(MAX_ALTITUDE_M, fence_ver_m) if fence_ver_m > 0 else MAX_ALTITUDE_M
-        low = 0.5 if kind == "takeoff" else 0.0
-        if not (math.isfinite(z) and low <= z <= top):
-            return Rejection(M.MAV_MISSION_INVALID_PARAM7,
-                             f"{where}: altitude {z:.1f} m above home is outside [{low:g}, {top:g}]")
+        low = bounds.TAKEOFF_MIN_M if kind == "takeoff" else 0.0
+        if problem := bounds.altitude(z, limits, low):
+            return Rejection(M.MAV_MISSION_INVALID_PARAM7, f"{where}: {problem}")
     if kind == "takeoff" and z is None:
         return Rejection(M.MAV_MISSION_INVALID_PARAM7, f"{where}: take-off needs an altitude")
     if kind == "land":
@@ -166,12 +163,10 @@ def _position(kind: str, w: WireItem, home: Home):
         xy = None
     else:
         lat, lon = w.x / 1e7, w.y / 1e7
-        if not -90.0 <= lat <= 90.0:
-            return None, None, Rejection(M.MAV_MISSION_INVALID_PARAM5_X,
-                                         f"item {w.seq}: latitude {lat}° is outside [-90, 90]")
-        if not -180.0 <= lon <= 180.0:
-            return None, None, Rejection(M.MAV_MISSION_INVALID_PARAM6_Y,
-                                         f"item {w.seq}: longitude {lon}° is outside [-180, 180]")
+        if problem := bounds.latitude(lat):
+            return None, None, Rejection(M.MAV_MISSION_INVALID_PARAM5_X, f"item {w.seq}: {problem}")
+        if problem := bounds.longitude(lon):
+            return None, None, Rejection(M.MAV_MISSION_INVALID_PARAM6_Y, f"item {w.seq}: {problem}")
         x, y, _ = ned_to_nwu(geodetic_to_ned(home, lat, lon, home.alt_m))
         xy = (x, y)
     relative = w.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT)

@@ -206,7 +206,8 @@ def test_reposition_and_change_speed_for_this_flight_only(tmp_path):
         M.MAV_RESULT_ACCEPTED
     api.expect("LOCAL_POSITION_NED", lambda m: (arrived(m), abs(m.y) < 0.15)[1], timeout_s=20)
     assert peak > 3.0  # faster than the 2 m/s of the earlier mode
-    assert api.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, *(math.nan,) * 4).result == M.MAV_RESULT_DENIED
+    # All NaN: hold where it is (QGroundControl's Pause), as PX4's navigator reads it.
+    assert api.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, *(math.nan,) * 4).result == M.MAV_RESULT_ACCEPTED
 
 
 def test_offboard_needs_a_stream_follows_it_and_fails_safe_when_it_stops(vehicle):
@@ -278,8 +279,12 @@ def test_geofence_breach_returns_home(vehicle):
     take_off(vehicle, api)
     home = api.expect("HOME_POSITION")
     lat = home.latitude / 1e7 + math.degrees(6.0 / 6371000.0)  # 6 m north: through the 3 m fence
-    assert api.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, lat, home.longitude / 1e7,
-                       math.nan).result == M.MAV_RESULT_ACCEPTED
+    reposition = (M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, lat, home.longitude / 1e7, math.nan)
+    assert api.command(*reposition).result == M.MAV_RESULT_DENIED  # a target outside the fence is refused
+    # With the fence off the target is taken; the fence back on while the vehicle flies there is breached.
+    api.set_param("GF_MAX_HOR_DIST", 0.0)
+    assert api.command(*reposition).result == M.MAV_RESULT_ACCEPTED
+    api.set_param("GF_MAX_HOR_DIST", 3.0)
     api.text(lambda t: t == "geofence breached: returning", timeout_s=15)
     api.expect("HEARTBEAT", lambda m: mavutil.mode_string_v10(m) == "RTL", timeout_s=2)
     assert not api.expect("SYS_STATUS").onboard_control_sensors_health & M.MAV_SYS_STATUS_GEOFENCE
