@@ -74,11 +74,6 @@ class Parameters:
             else:
                 self._listing[link] = end
 
-    @property
-    def listing(self) -> bool:
-        """A listing is under way on some link."""
-        return bool(self._listing)
-
     def request_read(self, link, msg) -> None:
         i = msg.param_index if msg.param_index >= 0 else self._index(msg.param_id)
         if i is not None and 0 <= i < len(self.store):
