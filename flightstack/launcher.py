@@ -272,6 +272,14 @@ def run_up(args) -> int:
 
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, on_signal)
+    if not args.no_gcs:  # the page's token reaches the gcs in its environment, never on a command line (ps shows it)
+        from gcs.access import TOKEN_ENV, TokenError, page_token
+
+        try:
+            os.environ[TOKEN_ENV] = gcs_token = page_token()
+        except TokenError as e:
+            print(f"flightstack up: error: {e}", file=sys.stderr)
+            return 2
     launcher.start()
     placement = resolve_placement(args.placement, args.speed, args.vehicles)
     sim_cpu, core_cpu = _cpus(placement)
@@ -288,6 +296,10 @@ def run_up(args) -> int:
                      + f"; MAVLink udp {gcs_link.local} → {gcs_link.remote}, {api_link.local} → {api_link.remote}"
                      + (f", cpu {core_cpu}" if core_cpu is not None else ""))
     if not args.no_gcs:
-        launcher.say(f"gcs   pid {by_name['gcs'].proc.pid}: ground station on http://{args.gcs_host}:{args.gcs_port}")
+        from gcs.access import PageAccess
+
+        page = PageAccess(args.gcs_host, args.gcs_port, gcs_token)
+        launcher.say(f"gcs   pid {by_name['gcs'].proc.pid}: ground station on {page.url}"
+                     + (" (beyond loopback: whoever holds this link can command the vehicles)" if page.exposed else ""))
     launcher.say(f"placement {placement}; Ctrl-C stops them all")
     return launcher.watch()

@@ -3,8 +3,10 @@ over MAVLink.
 
 Every vehicle seen on zenoh is drawn in the 3D scene and listed; the selected one has the HUD, the live
 plots (tracking error per axis, thrust and torques at the full 1 kHz rate so that chattering shows, σ per
-channel) and the controls. The page binds to loopback unless told otherwise; it stays up across vehicle
-restarts and picks a vehicle up again when its telemetry returns.
+channel) and the controls. The page binds to loopback unless told otherwise, and only a browser holding this
+run's token, on the page's own origin, may use it (gcs/access.py); every text from outside is escaped before it
+reaches the page's markdown (gcs/markup.py). A vehicle heard on zenoh but not on MAVLink is marked unverified.
+It stays up across vehicle restarts and picks a vehicle up again when its telemetry returns.
 """
 
 from __future__ import annotations
@@ -14,21 +16,24 @@ import threading
 import time
 
 import numpy as np
-import viser
 import viser.uplot as uplot
 
 from flightmath.geo import Home, geodetic_to_ned, ned_to_geodetic
 from flightproto import telemetry as schema
 from flightproto.mission_state import LABELS as MISSION_LABELS
 from flightproto.zenoh_session import close_session, open_session
+from gcs import markup
+from gcs.access import PageAccess, page_token
 from gcs.commands import VehicleLink
 from gcs.feed import STALE_S, Feed
 from gcs.scene import VehicleModel, add_ground
+from gcs.webserver import start_page
 from groundtools import planfile
 
 FRAME_S = 0.05  # scene at 20 Hz
 PANEL_S = 0.2  # HUD and plots at 5 Hz
 FORGET_S = 60.0  # a vehicle silent this long leaves the list and the scene (it comes back when it speaks)
+VERIFY_GRACE_S = 3.0  # a new link's time to hear the vehicle's first heartbeat before it is called unverified
 FAST_PLOT_S = 2.0  # the full-rate plots show the last 2 s
 RGB = ["#e6503c", "#3c78e6", "#28aa5a", "#c8961e"]
 
@@ -39,16 +44,17 @@ class PortTaken(OSError):
 
 class GroundStation:
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, connect=(), listen=(), mode: str = "peer",
-                 out=None, select: int | None = None, vehicle_hosts: dict | None = None):
+                 out=None, select: int | None = None, vehicle_hosts: dict | None = None, token: str | None = None):
         self.out = out or sys.stderr
         self.feed = Feed(err=self.out)
         # zenoh's callbacks need the GIL to take a record in: let the page's work hand it over quickly.
         sys.setswitchinterval(5e-4)
-        self.server = viser.ViserServer(host=host, port=port, label="flightstack ground station", verbose=False)
+        self.access = PageAccess(host, port, token or page_token())
+        self.server, self.guard = start_page(self.access, label="flightstack ground station", out=self.out)
         if self.server.get_port() != port:  # viser moves to the next free port by itself; say so instead
             self.server.stop()
             raise PortTaken(f"TCP port {port} on {host} is taken (another ground station?); choose --port")
-        self.url = f"http://{host}:{port}"
+        self.url = self.access.url  # the token included: the page's only way in
         self.session = open_session(connect, listen, mode)
         self._sub = self.session.declare_subscriber(f"{schema.PREFIX}/**", self.feed.on_sample)
         self.models: dict[int, VehicleModel] = {}
@@ -147,7 +153,7 @@ class GroundStation:
         link = self.links.get(sysid)
         if link is None:
             host = self.vehicle_hosts.get(sysid, self.vehicle_hosts.get(None, "127.0.0.1"))
-            link = self.links[sysid] = VehicleLink(sysid, host)
+            link = self.links[sysid] = VehicleLink(sysid, host, out=self.out)
         return link
 
     def _do(self, action) -> None:
@@ -250,7 +256,8 @@ class GroundStation:
                 model.place(self._offset((snap["status"] or {}).get("origin")))
                 model.paths(snap["trail"], snap["ref_trail"])
                 model.mission(snap["mission"])
-                model.lost(age > STALE_S)
+                link = self.links.get(sysid)  # a vehicle never selected has no link: nothing to tell
+                model.marks(lost=age > STALE_S, unverified=link is not None and mavlink_state(link) == "unverified")
         self.frames += 1
 
     def _offset(self, origin) -> tuple[float, float, float]:
@@ -277,13 +284,17 @@ class GroundStation:
             self.selected = sysids[0]
         if self.selected is None:
             return
+        # The shown vehicle's link opens at once (not at its first command), so that the HUD can say whether it
+        # answers on MAVLink. Only the shown ones: a link heartbeats its vehicle, and this page is not the only
+        # ground station that may see every vehicle on zenoh.
+        self._link(self.selected)
         snap = self.feed.snapshot(self.selected)
         if snap is None:
             return
-        self.hud.content = hud_text(snap, self.feed)
         link = self.links.get(self.selected)
-        if link is not None:
-            self.log.content = "  \n".join(reversed(list(link.log)[-8:]))
+        self.hud.content = hud_text(snap, self.feed, link)
+        if link is not None:  # the vehicle's words, parameter names, file names: text, never markup
+            self.log.content = "  \n".join(markup.text(line) for line in reversed(list(link.log)[-8:]))
             names = sorted(link.params)
             if names and tuple(self.param_name.options) != tuple(names):
                 self.param_name.options = names
@@ -317,25 +328,56 @@ class GroundStation:
         return close_session(self.session)
 
 
-def hud_text(snap: dict, feed: Feed) -> str:
+def _num(value, spec: str) -> str:
+    """A number from a record, formatted; anything else (a record's fields are outside text) as escaped text."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return format(value, spec)
+    return markup.text("?" if value is None else value)
+
+
+def mavlink_state(link: VehicleLink | None) -> str:
+    """"heard" (its heartbeat on MAVLink lately), "waiting" (a new link), or "unverified" (heard on zenoh only)."""
+    if link is None:
+        return "waiting"
+    heard = link.heard_s()
+    if heard is not None and heard <= STALE_S:
+        return "heard"
+    return "waiting" if heard is None and time.monotonic() - link.opened < VERIFY_GRACE_S else "unverified"
+
+
+def hud_text(snap: dict, feed: Feed, link: VehicleLink | None = None) -> str:
+    """The selected vehicle's HUD, as markdown: every value from a record goes through markup.text or _num."""
+    t = markup.text
     state, status = snap["state"] or {}, snap["status"] or {}
     pos = state.get("pos") or [0.0, 0.0, 0.0]
     age = snap["age_s"]
-    link = "lost" if age > STALE_S else "ok"
+    lost = age > STALE_S
     battery = status.get("battery") or {}
     lines = [
-        f"**vehicle {snap['sysid']}** · **{status.get('mode', '?')}** · "
+        f"**vehicle {snap['sysid']}** · **{t(status.get('mode', '?'))}** · "
         f"{'**ARMED**' if status.get('armed') else 'disarmed'} · {'landed' if status.get('landed') else 'flying'}",
-        f"altitude {pos[2]:.2f} m · speed {state.get('speed', 0.0):.2f} m/s · position N {pos[0]:.2f} "
-        f"W {pos[1]:.2f} m",
-        f"battery {battery.get('percent', '?')} % ({battery.get('voltage', 0.0):.2f} V) · telemetry {link} "
-        f"({age:.1f} s) · controller {status.get('controller', '?')}",
-        f"tick rate {status.get('tick_rate_hz', 0.0):.0f} Hz · real-time factor {status.get('rtf', 0.0):.2f}× · "
-        f"overruns {status.get('overruns', 0)} · dropped {status.get('telemetry_dropped', 0)}",
+        f"altitude {_num(pos[2], '.2f')} m · speed {_num(state.get('speed', 0.0), '.2f')} m/s · position N "
+        f"{_num(pos[0], '.2f')} W {_num(pos[1], '.2f')} m",
+        f"battery {_num(battery.get('percent'), 'g')} % ({_num(battery.get('voltage', 0.0), '.2f')} V) · telemetry "
+        f"{'lost' if lost else 'ok'} ({age:.1f} s) · controller {t(status.get('controller', '?'))}",
+        f"tick rate {_num(status.get('tick_rate_hz', 0.0), '.0f')} Hz · real-time factor "
+        f"{_num(status.get('rtf', 0.0), '.2f')}× · overruns {_num(status.get('overruns', 0), 'g')} · dropped "
+        f"{_num(status.get('telemetry_dropped', 0), 'g')}",
     ]
+    verified = mavlink_state(link)
+    where = t(link.where) if link is not None else "its onboard link"
+    if verified == "heard":
+        lines.append(f"MAVLink: heartbeat heard on {where}" + (" (signed)" if link.signing else ""))
+    elif verified == "waiting":
+        lines.append(f"MAVLink: waiting for a heartbeat on {where}")
+    elif not lost:  # zenoh speaks for this sysid, MAVLink does not: anyone on the machine may publish on zenoh
+        lines.append(f"⚠ **unverified: heard on zenoh only** — no MAVLink heartbeat from sysid {snap['sysid']} on "
+                     f"{where}")
     m = snap["mission"]
     if m and m.get("total"):
-        lines.append(f"mission item {m['current']} of {m['total']} ({MISSION_LABELS.get(m['state'], m['state'])})")
+        state = m.get("state")
+        label = MISSION_LABELS.get(state, state) if isinstance(state, int) else state
+        lines.append(f"mission item {_num(m.get('current'), 'g')} of {_num(m['total'], 'g')} ({t(label)})")
     if feed.malformed or feed.unknown_version:
         lines.append(f"⚠ dropped telemetry: {feed.malformed} malformed, {feed.unknown_version} of an unknown "
                      f"schema version")
@@ -343,7 +385,7 @@ def hud_text(snap: dict, feed: Feed) -> str:
         lines.append(f"vehicle restarted {snap['restarts']}×")
     events = snap["events"][-3:]
     if events:
-        lines.append("  \n".join(f"› {text}" for _, text, _ in reversed(events)))
+        lines.append("  \n".join(f"› {t(text)}" for _, text, _ in reversed(events)))
     return "  \n".join(lines)
 
 

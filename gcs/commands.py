@@ -3,21 +3,30 @@ flightproto.ports), so that the GCS and API links (14550, 14540 + I) stay with Q
 
 A worker thread owns each connection: it sends a GCS heartbeat every second, runs the page's requests one
 after another (a command and its COMMAND_ACK, a parameter and its PARAM_VALUE, a mission upload with the
-protocol's retries) and keeps what the vehicle answered in `log`, which the page shows. The page never
-blocks on the network.
+protocol's retries) and keeps what the vehicle answered in `log`, which the page shows (as plain text: the page
+escapes it). The page never blocks on the network.
+
+The page opens a vehicle's link as soon as it shows the vehicle, so that it can say whether the vehicle also
+answers on MAVLink (`heard_s`): a vehicle on zenoh alone is unverified (anyone on the machine can publish
+zenoh records under any sysid). Its socket is connected to the vehicle's port, so the kernel drops datagrams
+from any other sender: a local process cannot pose as the vehicle on this link. When the vehicle instance has
+a signing key (flightproto.signing, the file the flight core keeps), the link signs what it sends and reads
+only signed frames.
 """
 
 from __future__ import annotations
 
 import math
 import queue
+import socket
+import sys
 import threading
 import time
 from collections import deque
 
 from pymavlink.dialects.v20 import common as M
 
-from flightproto import params_wire
+from flightproto import params_wire, signing
 from flightproto.modes import PX4_MODES, SHORT_NAMES
 from flightproto.ports import onboard_port
 from flightproto.statustext import Joiner
@@ -29,12 +38,20 @@ RESULTS = {v: k.removeprefix("MAV_RESULT_") for k, v in vars(M).items() if k.sta
 
 
 class VehicleLink:
-    def __init__(self, sysid: int, host: str = "127.0.0.1"):
+    def __init__(self, sysid: int, host: str = "127.0.0.1", out=None):
         self.sysid = sysid
         self.instance = sysid - 1
-        self.conn = connect(f"udpout:{host}:{onboard_port(self.instance)}", source_system=GCS_SYSID,
+        self.where = f"{host}:{onboard_port(self.instance)}"
+        self.conn = connect(f"udpout:{self.where}", source_system=GCS_SYSID,
                             source_component=M.MAV_COMP_ID_MISSIONPLANNER)
         self.log: deque[str] = deque(maxlen=30)
+        self.opened = time.monotonic()
+        self.last_heartbeat: float | None = None  # monotonic, of the vehicle's own HEARTBEAT on this link
+        self.pinned = self._pin(host)
+        self._out = out or sys.stderr
+        self.signing = False
+        self._key_stamp = None
+        self._refresh_signing()
         self.params: dict[str, tuple[float, int]] = {}  # name → (value, MAV_PARAM_TYPE), as the vehicle said
         self.param_count = 0
         self._texts = Joiner()  # STATUSTEXT pieces of one id, joined again
@@ -43,6 +60,45 @@ class VehicleLink:
         self._next_beat = 0.0
         self._thread = threading.Thread(target=self._run, name=f"mavlink-{sysid}", daemon=True)
         self._thread.start()
+
+    def _pin(self, host: str) -> bool:
+        """Connect the UDP socket to the vehicle's port: only its datagrams are read then."""
+        try:
+            self.conn.port.connect((socket.gethostbyname(host), onboard_port(self.instance)))
+            return True
+        except OSError as e:  # a name that does not resolve yet: still usable, but any sender is read
+            self.say(f"cannot pin the link to {self.where} ({e}): frames from any sender are read")
+            return False
+
+    def _refresh_signing(self) -> None:
+        """Sign with the instance's key whenever it has one (flightproto.signing; the flight core writes it when
+        signing is set up, so it is looked at again every second); a broken key file is said, once."""
+        path = signing.key_path(self.instance)
+        try:
+            st = path.stat()
+            stamp = (st.st_mtime_ns, st.st_size)
+        except OSError:
+            stamp = None
+        if stamp == self._key_stamp:
+            return
+        self._key_stamp = stamp
+        try:
+            key = signing.load_key(path) if stamp is not None else None
+        except signing.SigningKeyError as e:
+            key = None
+            self.say(f"signing key unusable, sending unsigned: {e}")
+            print(f"gcs: vehicle {self.sysid}: signing key unusable, sending unsigned: {e}", file=self._out, flush=True)
+        if key is None:
+            if self.signing:
+                self.conn.disable_signing()
+            self.signing = False
+        else:
+            self.conn.setup_signing(key, sign_outgoing=True)
+            self.signing = True
+
+    def heard_s(self) -> float | None:
+        """Seconds since the vehicle's last HEARTBEAT on this link (None: never heard)."""
+        return None if self.last_heartbeat is None else time.monotonic() - self.last_heartbeat
 
     def say(self, text: str) -> None:
         self.log.append(f"{time.strftime('%H:%M:%S')} {text}")
@@ -109,13 +165,16 @@ class VehicleLink:
         now = time.monotonic()
         if now >= self._next_beat:
             self._next_beat = now + 1.0
+            self._refresh_signing()
             self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE)
 
     def _observe(self, m) -> None:
         t = m.get_type()
         if m.get_srcSystem() != self.sysid:
             return
-        if t == "STATUSTEXT":
+        if t == "HEARTBEAT" and m.type != M.MAV_TYPE_GCS:
+            self.last_heartbeat = time.monotonic()
+        elif t == "STATUSTEXT":
             text = self._texts.add(getattr(m, "id", 0), m.text)
             if text is not None:
                 self.say(f"vehicle: {text}")

@@ -1,7 +1,9 @@
 """`flightstack gcs`: the viser ground station as a process of its own (gcs.app does the work;
 docs/architecture.md, "Processes").
 
-The argument parser and the run function; flightstack/cli.py only dispatches here.
+The argument parser and the run function; flightstack/cli.py only dispatches here. The page's link carries this
+run's token (gcs/access.py): it is printed here, and the token may be given in the environment
+(FLIGHTSTACK_GCS_TOKEN, as `flightstack up` does), never on the command line, where `ps` shows it to everyone.
 """
 
 from __future__ import annotations
@@ -18,7 +20,9 @@ def add_parser(sub) -> None:
                                    "receives over zenoh and commands the selected one over MAVLink (its onboard "
                                    f"link, UDP {ONBOARD_LOCAL_BASE} + I, leaving 14550 and 14540 to "
                                    "QGroundControl and MAVSDK).")
-    g.add_argument("--host", default="127.0.0.1", help="address the page binds to (default loopback only)")
+    g.add_argument("--host", default="127.0.0.1",
+                   help="address the page binds to (default loopback only; beyond loopback, whoever has the link "
+                        "with its token can command the vehicles, and plain HTTP carries the token unencrypted)")
     g.add_argument("--port", type=int, default=8080, help="the page's TCP port")
     g.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     g.add_argument("--select", type=int, default=None, metavar="SYSID",
@@ -48,26 +52,39 @@ def run(args) -> int:
     err = host_err or err
     if err is None and not 1 <= args.port <= 65535:
         err = f"--port must be in 1 … 65535, got {args.port}"
+    from gcs.access import TokenError, page_token
+
+    try:
+        token = page_token()
+    except TokenError as e:
+        err = err or str(e)
     if err:
         return fail("gcs", err)
     from gcs.app import GroundStation, PortTaken
 
     try:
         station = GroundStation(args.host, args.port, args.zenoh_connect, args.zenoh_listen, args.zenoh_mode,
-                                select=args.select, vehicle_hosts=hosts)
+                                select=args.select, vehicle_hosts=hosts, token=token)
     except PortTaken as e:
         return fail("gcs", str(e))
     except Exception as e:  # zenoh's ZError when a session cannot open
         return fail("gcs", f"cannot start the ground station ({e})")
     print(f"gcs: ground station on {station.url} (zenoh {args.zenoh_mode}; telemetry from every vehicle seen)",
           file=sys.stderr, flush=True)
+    if station.access.exposed:
+        print(f"gcs: the page is bound to {args.host}, beyond loopback: every host that reaches TCP {args.port} "
+              f"here can load it, and whoever holds its link (its token) can command every vehicle; plain HTTP "
+              f"carries the token unencrypted, so use this only on a network you trust (or bind to loopback and "
+              f"tunnel: ssh -L {args.port}:127.0.0.1:{args.port})", file=sys.stderr, flush=True)
     install_stop_handlers()
     try:
         station.run(args.duration)
     except Stop:
         pass
     closed = station.close()
+    refused = ", ".join(f"{n} for their {kind}" for kind, n in sorted(station.guard.refused.items())) or "none"
     print(f"gcs: stopped; {station.feed.received} records received, {station.feed.malformed} malformed and "
-          f"{station.feed.unknown_version} of an unknown version dropped", file=sys.stderr, flush=True)
+          f"{station.feed.unknown_version} of an unknown version dropped; page requests refused: {refused}",
+          file=sys.stderr, flush=True)
     # a zenoh peer still trying to take over the default endpoint cannot close quickly: leave at once
     return 0 if closed else leave_now(0)

@@ -50,7 +50,7 @@ class VehicleModel:
         self._angles = [0.0] * 4
         self._trail = self._ref = self._mission = None
         self._mission_key = None
-        self._lost = False
+        self._marks = (False, False)  # telemetry lost, unverified
         self._visible = True
 
     def show(self, visible: bool) -> None:
@@ -61,10 +61,12 @@ class VehicleModel:
     def place(self, offset_nwu) -> None:
         self.origin.position = tuple(float(c) for c in offset_nwu)
 
-    def lost(self, lost: bool) -> None:
-        if lost != self._lost:
-            self._lost = lost
-            self.label.text = f"vehicle {self.sysid}" + (" (telemetry lost)" if lost else "")
+    def marks(self, lost: bool, unverified: bool) -> None:
+        """The label says when its telemetry stopped, and when it is heard on zenoh only (not on MAVLink)."""
+        if (lost, unverified) != self._marks:
+            self._marks = (lost, unverified)
+            self.label.text = (f"vehicle {self.sysid}" + (" (telemetry lost)" if lost else "")
+                               + (" (unverified: heard on zenoh only)" if unverified and not lost else ""))
 
     def pose(self, state: dict, rotors_radps, dt: float) -> None:
         self.body.position = tuple(state["pos"])

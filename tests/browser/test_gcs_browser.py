@@ -1,13 +1,15 @@
 """The ground station in a real browser: Debian's chromium driven by Playwright (never a downloaded browser).
 
-The page loads and shows the vehicle; clicking Arm arms it (checked over MAVLink by an independent pymavlink
-client); Take off raises it (checked over zenoh by an independent client); the page survives a vehicle
-restart and shows bad telemetry as a warning. Screenshots are kept in test-artifacts/.
+The page, opened on the link with its token that `up`/`gcs` print, loads and shows the vehicle; clicking Arm
+arms it (checked over MAVLink by an independent pymavlink client); Take off raises it (checked over zenoh by an
+independent client); the page survives a vehicle restart and shows bad telemetry as a warning. Screenshots are
+kept in test-artifacts/.
 
 The vehicle flies in real time: what is checked is the page as its user sees it, updated on the wall clock.
 """
 
 import json
+import re
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -23,8 +25,10 @@ from flightproto import telemetry as schema
 from flightproto.ports import api_client_port
 
 CHROMIUM = "/usr/bin/chromium"
+REBIND_NAME = "rebind.flightstack.test"  # a name that resolves to this machine, as after DNS rebinding
 ARGS = ["--no-sandbox", "--headless", "--disable-gpu", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--no-first-run"]
+        "--disable-component-update", "--disable-sync", "--no-first-run",
+        f"--host-resolver-rules=MAP {REBIND_NAME} 127.0.0.1"]
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts"
 TIMEOUT_S = 40.0
 
@@ -41,11 +45,19 @@ def browser(every_cpu):
 
 
 _SOCKETS = {}  # page → the websocket it talks to the ground station on
+VIEWPORT = {"width": 1100, "height": 700}  # small: chromium draws WebGL in software here, and every pixel costs CPU
 
 
-def open_page(browser, url: str):
-    # small: chromium draws WebGL in software here, and every pixel costs CPU the vehicle needs
-    page = browser.new_page(viewport={"width": 1100, "height": 700})
+def link_in(line: str) -> str:
+    """The page's link, token included, from a `ground station on http://…/?token=…` line."""
+    m = re.search(r"http://\S+/\?token=[\w-]+", line)
+    assert m, f"no link with a token in {line!r}"
+    return m.group(0)
+
+
+def open_page(browser, url: str, context=None):
+    """A new page (in a new browser context, so without the cookies of any other, unless `context` is given)."""
+    page = (context or browser).new_page(**({} if context else {"viewport": VIEWPORT}))
     page.on("websocket", lambda ws: _SOCKETS.__setitem__(page, ws))
     deadline = time.monotonic() + TIMEOUT_S
     while True:
@@ -90,14 +102,14 @@ def test_the_page_shows_the_vehicle_arms_it_and_takes_it_off(spawn, tmp_path, br
     sysid = 1 + instance
     up = spawn(["up", "--speed", "1", "--instance", instance, "--gcs-port", port, "--params", tmp_path / "p.json",
                 "--log-dir", tmp_path / "logs"])
-    up.wait_line(f"ground station on http://127.0.0.1:{port}", stream="out")
+    url = link_in(up.wait_line(f"ground station on http://127.0.0.1:{port}/", stream="out"))
     mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api_client_port(instance)}", source_system=250)
     assert mav.wait_heartbeat(timeout=TIMEOUT_S) is not None, up.text()
     heights = []
     session = zenoh_client()
     sub = session.declare_subscriber(schema.key(sysid, "state"),
                                      lambda s: heights.append(schema.decode_json(s.payload.to_bytes())["pos"][2]))
-    page = open_page(browser, f"http://127.0.0.1:{port}")
+    page = open_page(browser, url)
     wait_text(page, f"vehicle {sysid} · AUTO.LOITER · disarmed")  # the HUD, fed over zenoh
     assert not mav.motors_armed()
 
@@ -127,7 +139,7 @@ def test_the_page_survives_a_vehicle_restart_and_warns_of_bad_telemetry(spawn, t
     instance, port = free_instance(), free_tcp_port()
     sysid = 1 + instance
     gcs = spawn(["gcs", "--port", port, "--select", sysid])
-    gcs.wait_line(f"ground station on http://127.0.0.1:{port}")
+    url = link_in(gcs.wait_line(f"ground station on http://127.0.0.1:{port}/"))
 
     def vehicle():
         sim = spawn(["sitl", "--instance", instance, "--speed", "1"])
@@ -137,7 +149,7 @@ def test_the_page_survives_a_vehicle_restart_and_warns_of_bad_telemetry(spawn, t
         return sim, core
 
     sim, core = vehicle()
-    page = open_page(browser, f"http://127.0.0.1:{port}")
+    page = open_page(browser, url)
     wait_text(page, f"vehicle {sysid} · AUTO.LOITER · ARMED")
     core.signal(15)
     sim.signal(15)

@@ -19,6 +19,7 @@ from test_gcs_browser import (  # noqa: F401 (browser: the fixture)
     browser,
     click,
     free_tcp_port,
+    link_in,
     open_page,
     sent,
     wait_text,
@@ -144,13 +145,13 @@ def test_the_pages_controls_command_the_vehicle(spawn, tmp_path, browser):  # no
     sysid = 1 + instance
     up = spawn(["up", "--speed", "1", "--instance", instance, "--gcs-port", port, "--params", tmp_path / "p.json",
                 "--log-dir", tmp_path / "logs"])
-    up.wait_line(f"ground station on http://127.0.0.1:{port}", stream="out")
+    url = link_in(up.wait_line(f"ground station on http://127.0.0.1:{port}/", stream="out"))
     up.wait_line("telemetry on zenoh")
     v = Watch(instance, up)
     page = None
     try:
         v.until(lambda: v.heartbeat and v.status, "a heartbeat and a zenoh status record")
-        page = open_page(browser, f"http://127.0.0.1:{port}")
+        page = open_page(browser, url)
         wait_text(page, f"vehicle {sysid} · AUTO.LOITER · disarmed")
         open_folder(page, "Plots")  # folded away: redrawing 1 kHz plots slows the browser down most
 
