@@ -38,6 +38,22 @@ def spawn(tmp_path):
         p.kill()
 
 
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _processes_run_this_tree():
+    """The processes tests start (`python -m flightstack.cli …`, in a directory of their own) import this tree,
+    not whatever copy of the packages `pip install .` once left in site-packages."""
+    old = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), *([old] if old else [])])
+    yield
+    if old is None:
+        os.environ.pop("PYTHONPATH", None)
+    else:
+        os.environ["PYTHONPATH"] = old
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _private_data_home(tmp_path_factory):
     """Parameters and logs that processes under test persist go to a directory of this run, never $HOME."""
