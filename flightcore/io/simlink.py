@@ -155,9 +155,10 @@ class SimLink:
         if self._interrupted:
             return "stopped"
         if received:
-            return (f"{peer} sent {received} bytes in {HELLO_S:g} s but no simulator state: another program holds "
-                    f"the simulator's port")
-        return f"{peer} accepted the connection but sent nothing in {HELLO_S:g} s: another program holds the port?"
+            return (f"{peer} sent {HELLO_S:g} s of bytes but no simulator state: another program holds the "
+                    f"simulator's port")
+        return (f"{peer} accepted the connection but sent nothing in {HELLO_S:g} s: not a simulator (another program "
+                f"holds its port) or a stuck one")
 
     def _failed(self, why: str | None) -> None:
         """An attempt that got no simulator: the next waits longer; `why` (None: nobody listened) is said once."""
@@ -170,7 +171,7 @@ class SimLink:
             self._unsaid += 1
             return
         again = f" ({self._unsaid} more attempts since it was last said)" if said and said[0] == why else ""
-        self.say(f"{why}{again}; trying again every {BACKOFF_MAX_S:g} s at most")
+        self.say(f"{why}{again}; retrying at most every {BACKOFF_MAX_S:g} s")
         self._said, self._unsaid = (why, now), 0
 
     def _wait_until(self, when: float) -> bool:
