@@ -1,13 +1,15 @@
 """The link budget per tick (flightcore/io/loop.py, LINK_BUDGET_US_PER_TICK): the real core loop (CoreLoop) drives an
 in-process vehicle (tests/vehicle_harness.py) whose simulator answers in memory, so the loop's own timing and budget
 are what is tested, tick by tick on simulated time, while the link work is measured on the wall clock as in a flight.
-A flood on one link leaves another link's client answered; an overrun caused by MAVLink handling is counted in the
-tick's timing; a PARAM_SET storm is answered and fsyncs nothing on the loop thread. The same floods against a real
-vehicle over UDP, with the real-time factor they leave: bench/bench_flood.py."""
+A flood on one link leaves another link's client answered; the budget bounds the link work of every service and is
+counted in the tick's timing; PARAM_REQUEST_LIST makes one paced listing however often it is asked (PX4's
+`_send_all_index`); a PARAM_SET storm fsyncs nothing on the loop thread. The same floods against a real vehicle over
+UDP, with the real-time factor they leave: bench/bench_flood.py."""
 
 import io
 import os
 import random
+import statistics
 import threading
 import time
 
@@ -15,9 +17,13 @@ from fuzzframes import fuzz_frames
 from pymavlink.dialects.v20 import common as M
 from vehicle_harness import InProcessVehicle
 
-from flightcore.io.loop import FACE_DIVISOR, CoreLoop
+from flightcore.io.loop import FACE_DIVISOR, LINK_BUDGET_US_PER_TICK, CoreLoop
 from flightcore.io.params_saver import ParamSaver
 from flightcore.io.simlink import SimLinkClosed
+from flightcore.params.store import PARAMS
+
+SERVICE_US = FACE_DIVISOR * LINK_BUDGET_US_PER_TICK  # what a service every FACE_DIVISOR ticks may take
+OTHER_WORK_US = 150.0  # what a service does besides reading its links (its streams), on a busy host
 
 
 class MemorySim:
@@ -58,6 +64,11 @@ class LoopedVehicle:
     def fly(self, ticks: int) -> None:
         self.sim_link.left = ticks
         assert self.loop.run() == 3  # the memory simulator went away after the ticks asked for
+
+    def service_link_us(self, since: int) -> list[float]:
+        """The link work of each serviced tick of the flight that began at tick `since` (each flight's clock starts
+        at 0, and the loop services its every FACE_DIVISOR-th tick)."""
+        return [float(us) for us in self.loop.stats.link_us()[since + FACE_DIVISOR - 1::FACE_DIVISOR]]
 
 
 def flood(link, frames, sender=("flood", 1)) -> None:
@@ -142,3 +153,75 @@ def test_a_param_set_storm_is_answered_and_never_fsyncs_on_the_loop_thread(tmp_p
     assert 1 <= saver.writes < len(frames) // 10  # coalesced: a write per burst, not per PARAM_SET
     assert saver.close()
     assert v.params.get("MPC_XY_CRUISE") == 5.5
+def test_the_budget_bounds_the_link_work_of_every_service_and_the_tick_counts_it():
+    lv = LoopedVehicle()
+    v = lv.v
+    gcs_client = v.client("gcs")
+    gcs = v.links["gcs"]
+    lv.fly(FACE_DIVISOR * 5)
+    frames = param_sets(gcs_client, v.sysid, 4000)  # each ≈ 50–100 µs to read and handle: ≈ 0.3 s of work
+    flood(gcs, frames, gcs_client.addr)
+    taken: list[int] = []  # when each datagram was taken from the flooded link (perf_counter_ns)
+    services: list[tuple[int, int, int]] = []  # (called, deadline, returned) of each service
+    next_datagram, service = gcs._next_datagram, v.face.service
+
+    def timed_datagram():
+        taken.append(time.perf_counter_ns())
+        return next_datagram()
+
+    def timed_service(record, deadline_ns=None):
+        called = time.perf_counter_ns()
+        service(record, deadline_ns)
+        services.append((called, deadline_ns, time.perf_counter_ns()))
+
+    gcs._next_datagram, v.face.service = timed_datagram, timed_service
+    start_tick = lv.loop.stats.count
+    lv.fly(FACE_DIVISOR * 50)
+    assert len(services) == 50
+    # Each service had a deadline within the budget of the ticks it serves…
+    assert all(deadline is not None and deadline - called <= SERVICE_US * 1000 for called, deadline, _ in services)
+    # …and was done within about one message of it: taking, parsing and handling one (on this host, now: the
+    # median time between two datagrams taken, which includes the handling of the first) and the service's other
+    # work (its streams). With a deadline on the reading alone, the handling of what was read would come after it
+    # (≈ 2 ms of these a service); without one, a service would take its link's whole backlog.
+    gaps = [b - a for a, b in zip(taken, taken[1:], strict=False) if any(c <= a and b <= r for c, _, r in services)]
+    message_ns = statistics.median(gaps)
+    overshoot_ns = statistics.median(returned - deadline for _, deadline, returned in services)
+    assert overshoot_ns <= 2 * message_ns + OTHER_WORK_US * 1000, (overshoot_ns, message_ns)
+    handled = gcs.drained
+    assert 0 < handled < len(frames)  # bounded, yet the flooded link is served every time
+    assert len(taken) >= 50 and all(any(c <= t <= r for t in taken) for c, _, r in services)  # never starved
+    answers = [m for m in gcs_client.drain() if m.get_type() == "PARAM_VALUE"]
+    assert len(answers) == handled  # every PARAM_SET read was answered
+    # The tick's timing holds the link work: each serviced tick's link time covers its service.
+    link_us = lv.service_link_us(start_tick)
+    assert all(us >= (r - c) / 1000 for us, (c, _, r) in zip(link_us, services, strict=True)), (link_us, services)
+    assert lv.loop.stats.summary()["compute_us"]["p50"] < statistics.median(link_us)
+
+
+def test_a_burst_of_list_requests_makes_one_paced_listing_that_every_client_link_receives():
+    v = InProcessVehicle()
+    api, gcs = v.client("api"), v.client("gcs")
+    v.run(0.1)
+    api.drain(), gcs.drain()
+    for _ in range(100):
+        api.mav.param_request_list_send(v.sysid, 1)
+    gcs.mav.param_request_list_send(v.sysid, 1)
+    got: dict[str, list] = {"api": [], "gcs": []}
+    first_service = None
+    for _ in range(int(1.0 * 1000)):  # a second of flight: a listing takes a few services
+        v.tick()
+        for name, c in (("api", api), ("gcs", gcs)):
+            got[name] += [m for m in c.drain() if m.get_type() == "PARAM_VALUE"]
+        if first_service is None and got["api"]:
+            first_service = len(got["api"])
+    n = len(PARAMS)
+    for name, values in got.items():
+        assert {m.param_index for m in values} == set(range(n)), name  # every parameter reached the client
+        assert all(m.param_count == n for m in values)
+        # One listing, paced: not a list per request (100 × n), and not all in one service. A restart (a request
+        # read in a later service) starts the listing over, as PX4's does.
+        assert len(values) < 2 * n, (name, len(values))
+    assert first_service < n
+
+

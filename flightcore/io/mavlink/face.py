@@ -131,6 +131,7 @@ class MavlinkFace:
             link = links[(first + i) % n]
             for msg in link.receive(deadline_ns):
                 self.router.dispatch(link, msg)
+        self.parameters.service()
         self.missions.service()
         self._say_tlog_full()
         if self.commander.home != self._home_said:  # a new home is told at once, as PX4 does

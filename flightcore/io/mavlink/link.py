@@ -103,20 +103,19 @@ class Link:
         for addr in self.peers.targets():
             self._transmit(data, addr)
 
-    def receive(self, deadline_ns: int | None = None) -> list:
-        """The messages of the datagrams waiting, each parsed on its own: at most MAX_DATAGRAMS, and none more
-        once `time.perf_counter_ns()` is past `deadline_ns` (after the first)."""
+    def receive(self, deadline_ns: int | None = None):
+        """The messages of the datagrams waiting, each parsed on its own, as the caller takes them: at most
+        MAX_DATAGRAMS, and none more once `time.perf_counter_ns()` is past `deadline_ns` (after the first). A
+        generator, so that the deadline holds the handling of what was taken as well as its parsing."""
         if self.signing is not None:
             self.signing.stamp(self)
-        out = []
         for n in range(MAX_DATAGRAMS):
             if n and deadline_ns is not None and time.perf_counter_ns() >= deadline_ns:
-                break
+                return
             datagram = self._next_datagram()
             if datagram is None:
-                break
-            out += self.accept(*datagram)
-        return out
+                return
+            yield from self.accept(*datagram)
 
     def status(self) -> dict:
         """What link_status reports of this link."""

@@ -38,7 +38,6 @@ class Parameters:
         self.mav = new_mavlink(sysid, 1)
         self._listing: dict[object, int] = {}  # link → the next index of its listing (PX4's _send_all_index)
         self._pending: set[str] = set()  # changes queued for the next tick boundary: "gains", "settings"
-        self._serviced = False  # someone calls `service` (a face that does not pace the listing gets it at once)
 
     def value(self, i: int):
         """PARAM_VALUE of parameter index i."""
@@ -56,15 +55,10 @@ class Parameters:
 
     def request_list(self, link, msg) -> None:
         """Start the link's listing, or start it again from the first parameter (as PX4 does)."""
-        if not self._serviced:
-            for i in range(len(self.store)):
-                link.send(self.value(i))
-            return
         self._listing[link] = 0
 
     def service(self, per_link: int = PARAMS_PER_SERVICE) -> None:
         """Between ticks: the next few parameters of every listing going on."""
-        self._serviced = True
         for link, start in list(self._listing.items()):
             end = min(start + per_link, len(self.store))
             for i in range(start, end):
