@@ -76,17 +76,79 @@ class Listener:
         return got
 
 
-def test_a_core_restarted_in_flight_takes_over_and_heartbeats_critical_when_its_simulator_goes(spawn, tmp_path):
+class Proxy:
+    """A TCP relay from 127.0.0.2:port to the simulator on 127.0.0.1:port whose connections can be cut (a link that
+    breaks while both ends live on)."""
+
+    def __init__(self, port: int):
+        self.port = port
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.2", port))
+        self.sock.listen(4)
+        self.pairs: list[tuple[socket.socket, socket.socket]] = []
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                down, _ = self.sock.accept()
+            except OSError:
+                return
+            up = socket.create_connection(("127.0.0.1", self.port))
+            for s in (down, up):
+                s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self.pairs.append((down, up))
+            for a, b in ((down, up), (up, down)):
+                threading.Thread(target=self._pump, args=(a, b), daemon=True).start()
+
+    @staticmethod
+    def _pump(a: socket.socket, b: socket.socket) -> None:
+        try:
+            while data := a.recv(65536):
+                b.sendall(data)
+        except OSError:
+            pass
+        for s in (a, b):
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+
+    def cut(self) -> None:
+        for pair in self.pairs:
+            for s in pair:
+                try:
+                    s.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+        self.pairs.clear()
+
+    def close(self) -> None:
+        self.cut()
+        self.sock.close()
+
+
+def test_a_core_reconnected_or_restarted_in_flight_takes_over_and_heartbeats_critical_when_its_simulator_goes(
+        spawn, tmp_path):
     n = free_instance()
     log = tmp_path / "state.log"
     sitl = spawn(["sitl", "--instance", n, "--speed", "0", "--log", log, "--stall-timeout", "60"])
-    first = spawn(["core", "--instance", n, "--hover", HOLD_M, "--no-mavlink", "--no-telemetry",
-                   "--log-dir", tmp_path / "first"])
-    first.wait_line(r"^core: take-off altitude reached; holding")
-    first.signal(signal.SIGKILL)  # the core crashes with the vehicle at 5 m
-    gone = float(re.search(r"t = ([\d.]+) s", sitl.wait_line(r"core disconnected at t = ")).group(1))
+    proxy = Proxy(sim_port(n))
+    try:
+        first = spawn(["core", "--instance", n, "--hover", HOLD_M, "--no-mavlink", "--no-telemetry",
+                       "--sim-host", "127.0.0.2", "--log-dir", tmp_path / "first"])
+        first.wait_line(r"^core: take-off altitude reached; holding")
+        proxy.cut()  # the link breaks, both ends alive: the core reconnects and finds the vehicle flying
+        first.wait_line(r"^core: connected to the simulator", count=2)
+        first.wait_line(r"^core: taking over in the air at 5\.0 m: holding")
+        assert not first.matching(r"take-off refused|already armed"), first.text()  # --hover's requests dropped
+        sitl.wait_line(r"core connected", count=2)
+    finally:
+        proxy.close()
+    first.signal(signal.SIGKILL)  # then the core crashes with the vehicle at 5 m
+    gone = float(re.search(r"t = ([\d.]+) s", sitl.wait_line(r"core disconnected at t = ", count=2)).group(1))
     # What the simulator says now is what it does: nothing moves, time included, the vehicle held in the air.
-    waiting = sitl.wait_line(r"waiting for a core", count=2)
+    waiting = sitl.wait_line(r"waiting for a core", count=3)
     assert "time stands still" in waiting and "rests on the ground" not in waiting, waiting
     assert abs(float(re.search(r"([\d.]+) m up", waiting).group(1)) - HOLD_M) < 0.1, waiting
 
@@ -108,10 +170,11 @@ def test_a_core_restarted_in_flight_takes_over_and_heartbeats_critical_when_its_
     assert all(0.6 < g < 1.6 for g in gaps), f"not 1 Hz while the simulator is gone: gaps {gaps} s"
     assert second.running(), second.text()
 
+    cut = float(re.search(r"t = ([\d.]+) s", sitl.wait_line(r"core disconnected at t = ")).group(1))
     data = read_log(log)
-    after = data.z[data.t > gone]
+    after = data.z[data.t > cut]  # both take-overs: after the reconnection, and by the restarted core
     assert len(after) > 4000 and min(after) > HOLD_M - 0.15 and max(after) < HOLD_M + 0.15, \
-        f"the take-over did not hold {HOLD_M} m: z from {min(after):.3f} to {max(after):.3f} m"
+        f"the take-overs did not hold {HOLD_M} m: z from {min(after):.3f} to {max(after):.3f} m"
     assert "Traceback" not in second.text() + sitl.text()
 
 
