@@ -1,9 +1,11 @@
 """Who may command the vehicle through the ground station's page, and what the page shows of text from outside
-(docs/security.md, "The page"), against one real vehicle (`flightstack up`, made once for the module).
+(docs/security.md, "The page"), against one real vehicle (`flightstack up`, made once for the module) that has a
+MAVLink signing key, so that it takes only signed commands: the ground station's own link signs.
 
 - A raw websocket client (python `websockets`) is refused — HTTP 403 — with a foreign Origin, another name for
   this machine in Host (DNS rebinding), no Origin, no token or a wrong one; with the page's own origin and the
-  token, the same forged Arm message arms the vehicle (so the refusals are what stops it).
+  token, the same forged Arm message arms the vehicle (so the refusals are what stops it), through the ground
+  station's signed link, while an unsigned client's Arm is dropped.
 - In the real browser, a page served from another port opens websockets to the ground station — the token in
   its URL, and the ground station's cookie in the browser — and sends that Arm message: refused, and the vehicle
   stays disarmed. The page's own URL without its token, with a stale one, or under another name shows why.
@@ -14,6 +16,7 @@
 
 import http.server
 import json
+import secrets
 import socket
 import threading
 import time
@@ -23,6 +26,7 @@ import msgspec
 import pytest
 import zstandard
 from cli_process import Proc
+from pymavlink.dialects.v20 import common as M
 from sim_instances import free_instance
 from test_gcs_browser import (  # noqa: F401 (browser: the fixture)
     ARTIFACTS,
@@ -39,7 +43,10 @@ from test_gcs_controls import Watch, choose, open_folder
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
+from flightproto import signing
 from flightproto import telemetry as schema
+from flightproto.ports import api_port, onboard_port
+from groundtools.missionclient import connect as connect_mavlink
 
 TIMEOUT_S = 30.0
 VISER_PROTOCOL = "viser-v1.1.1"  # the subprotocol viser's own client asks for (its version)
@@ -47,12 +54,14 @@ FAKE_SYSID = 101  # a vehicle nobody runs (instance 100 is no test's): heard on 
 
 
 class Station:
-    def __init__(self, up: Proc, instance: int, port: int, url: str):
+    def __init__(self, up: Proc, instance: int, port: int, url: str, key: bytes):
         self.up, self.instance, self.port, self.url = up, instance, port, url
         self.sysid = 1 + instance
         self.token = url.rpartition("token=")[2]
         self.origin = f"http://127.0.0.1:{port}"
         self.watch = Watch(instance, up)
+        with self.watch.io:  # the test's own client holds the key too: the vehicle drops what is not signed
+            self.watch.mav.setup_signing(key, sign_outgoing=True)
 
     def disarmed_throughout(self, seconds: float) -> None:
         """The vehicle's own heartbeats, on its API link, say disarmed for `seconds` on end and at least once
@@ -71,19 +80,22 @@ class Station:
 def station(tmp_path_factory):
     d = tmp_path_factory.mktemp("gcs-access")
     instance, port = free_instance(), free_tcp_port()
+    key, key_file = secrets.token_bytes(32), signing.key_path(instance)  # under this run's XDG_DATA_HOME
+    signing.save_key(key_file, key)
     up = Proc(["up", "--speed", "1", "--instance", str(instance), "--gcs-port", str(port), "--params",
                str(d / "p.json"), "--log-dir", str(d / "logs")], d)
     s = None
     try:
         url = link_in(up.wait_line(f"ground station on http://127.0.0.1:{port}/", stream="out"))
         up.wait_line("telemetry on zenoh")
-        s = Station(up, instance, port, url)
+        s = Station(up, instance, port, url, key)
         s.watch.until(lambda: s.watch.heartbeat and s.watch.status, "a heartbeat and a zenoh status record")
         yield s
     finally:
         if s is not None:
             s.watch.close()
         up.kill()
+        key_file.unlink()  # the instance's next vehicle (another test's) flies unsigned
 
 
 @pytest.fixture(scope="module")
@@ -159,6 +171,15 @@ def test_a_raw_websocket_needs_the_pages_origin_and_host_and_the_token(station, 
         assert b"refused: " in e.value.response.body, (what, e.value.response.body)
     station.disarmed_throughout(0.3)
     station.up.wait_line(r"gcs: refused a websocket \(a websocket from 'http://evil.example' is refused")
+    # An Arm without the signing key: dropped by the vehicle (so the arming below is the ground station's signed
+    # link at work).
+    rejected = station.watch.status["links"]["api"]["signing_rejected"]
+    rogue = connect_mavlink(f"udpout:127.0.0.1:{api_port(station.instance)}", source_system=250)
+    rogue.mav.command_long_send(station.sysid, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+    station.watch.until(lambda: station.watch.status["links"]["api"]["signing_rejected"] > rejected,
+                        "the unsigned Arm counted as rejected")
+    rogue.close()
+    station.disarmed_throughout(0.3)
     # The page's own origin with the cookie (as the browser sends it) or the token: in, and the forged click
     # that the refused ones could not send arms the vehicle.
     ws_open(station, origin=station.origin, cookie=f"flightstack-gcs-{port}={t}").close()
@@ -260,20 +281,25 @@ def publish_fake_vehicle(session, stop: threading.Event) -> None:
 
 def test_text_from_zenoh_and_mavlink_shows_as_text_and_a_zenoh_only_vehicle_is_unverified(station, own_page):
     page, watch = own_page, station.watch
-    wait_text(page, "MAVLink: heartbeat heard on 127.0.0.1:")  # the real vehicle answers on its onboard link
+    # the real vehicle answers on its onboard link, and the ground station's link signs
+    wait_text(page, f"MAVLink: heartbeat heard on 127.0.0.1:{onboard_port(station.instance)} (signed)")
     session = zenoh_client()
     stop = threading.Event()
     fake = threading.Thread(target=publish_fake_vehicle, args=(session, stop), daemon=True)
     try:
-        # A status text on the vehicle's zenoh events, where the page reads what the vehicle said.
+        # Status texts on the vehicle's zenoh events, where the page reads what the vehicle said. Unescaped, viser's
+        # markdown makes both elements, and the iframe's script runs in the page's origin (it could click Arm).
         img = '<img src=x onerror="window.__pwned=1">'
-        session.put(schema.key(station.sysid, "events"), schema.encode_json(
-            {"v": schema.VERSION, "sysid": station.sysid, "t": 1.0, "wall": time.time(), "text": img, "severity": 4}))
+        frame = '<iframe srcdoc="<script>parent.__pwned=4</script>"></iframe>'
+        for text in (frame, img):
+            session.put(schema.key(station.sysid, "events"), schema.encode_json(
+                {"v": schema.VERSION, "sysid": station.sysid, "t": 1.0, "wall": time.time(), "text": text,
+                 "severity": 4}))
+            wait_text(page, f"› {text}")
         # A parameter name with markup: the vehicle refuses it in a STATUSTEXT, which reaches the page over
         # MAVLink (its onboard link) and over zenoh.
         with watch.io:
             watch.mav.mav.param_set_send(station.sysid, 1, b"<i id=pwn>x</i>", 1.0, 9)
-        wait_text(page, f"› {img}")
         wait_text(page, "vehicle: unknown parameter <i id=pwn>x</i>")  # the MAVLink log
         wait_text(page, "› unknown parameter <i id=pwn>x</i>")  # the HUD's events, from zenoh
         fake.start()
@@ -290,7 +316,7 @@ def test_text_from_zenoh_and_mavlink_shows_as_text_and_a_zenoh_only_vehicle_is_u
         ARTIFACTS.mkdir(exist_ok=True)
         page.screenshot(path=str(ARTIFACTS / "gcs-escaped-text.png"))
         assert page.evaluate("window.__pwned") is None
-        assert page.locator("#pwn, #pwn2, img[src='x']").count() == 0
+        assert page.locator("#pwn, #pwn2, img[src='x'], iframe").count() == 0
     finally:
         stop.set()
         if fake.is_alive():
