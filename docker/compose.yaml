@@ -1,7 +1,7 @@
 # flightstack in containers: a zenoh router and one vehicle (sitl + core) with the ground station.
 #   python3 docker/make_credentials.py                 # once: the zenoh users and passwords, in docker/secrets/
 #   docker compose -f docker/compose.yaml up --build
-# then open http://127.0.0.1:8080. A second vehicle: add --profile fleet (see docker/README.md).
+# then open the link `docker compose logs gcs` prints (http://127.0.0.1:8080/?token=…). A second vehicle: add --profile fleet (see docker/README.md).
 # Every zenoh session logs in to the router, and only a vehicle may publish under its own keys (zenoh.json5).
 name: flightstack
 
