@@ -4,10 +4,10 @@ simulator and an error inside it each end the process within EXIT_S, with its do
 behind, and its files whole (the tick log with its END record, the state log in whole rows as many as it stepped,
 the .tlog readable to its end, the parameter file valid and no temporary left).
 
-The moments are drawn from a seeded generator (SEED; FLIGHTSTACK_EXIT_SEED draws others) and are in each test's
-id, so a failure names the moment that found it. Processes run at `--speed 1` so that a moment is a moment of a
-flight, not of a burst. An error is injected by a sitecustomize module that only these tests put on the path: it
-makes the n-th call of one method raise.
+The moments are drawn from a seeded generator when the module is imported (SEED; FLIGHTSTACK_EXIT_SEED draws
+others) and are in each test's id, so a failure names the moment that found it, whatever order the tests run in.
+Processes run at `--speed 1` so that a moment is a moment of a flight, not of a burst. An error is injected by
+a sitecustomize module that only these tests put on the path: it makes the n-th call of one method raise.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ SITL_MOMENTS = [moment(0.0, 1.5)]  # from its core's connection: flying
 CORE_MOMENTS = [moment(0.0, 2.0)]  # from the loss of its simulator: waiting for it, heartbeating
 GCS_MOMENTS = [moment(0.0, 2.5)]  # from its start
 FAULT_TICKS = [RNG.randrange(50, 1500) for _ in range(2)]  # the core's tick (1 kHz) and the simulator's step
+KILL_AT = [round(RNG.uniform(0.0, 1.0), 2) for _ in range(2)]  # after connection: SIGKILL to up, to up's core
 
 FAULTS = '''
 import os, sys
@@ -118,6 +119,20 @@ def assert_state_log_whole(path: Path, stopped_line: str) -> None:
         f"{path}: {len(body)} bytes = {len(body) / row:g} rows for {ticks} ticks"
 
 
+def describe(pids: list[int]) -> str:
+    """What each of these processes is and where it waits (for a failure's message)."""
+    out = []
+    for pid in pids:
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()[-60:]
+            state = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0]
+            threads = len(list(Path(f"/proc/{pid}/task").iterdir()))
+            out.append(f"pid {pid} ({cmd.strip()}) state {state}, {threads} threads")
+        except OSError:
+            out.append(f"pid {pid} gone")
+    return "; ".join(out)
+
+
 def up_children(up) -> list[int]:
     pids = [int(p) for p in re.findall(r"^up: \w+\s+pid (\d+)", "\n".join(up.lines["out"]), re.M)]
     up.children += pids
@@ -147,19 +162,39 @@ def test_up_and_its_children_stop_within_2_s_of_a_signal_at_any_moment(spawn, tm
     assert "did not stop" not in up.text() and "leaving now" not in up.text(), up.text()
 
 
-def test_the_children_of_a_killed_up_stop_within_2_s(spawn, tmp_path):
+@pytest.mark.parametrize("at", KILL_AT[:1], ids=lambda at: f"SIGKILL@{at:g}s")
+def test_the_children_of_a_killed_up_stop_within_2_s(spawn, tmp_path, at):
     up = spawn(up_args(tmp_path, free_instance()))
     up.wait_line(r"sitl\[\d+\]: core connected")
-    time.sleep(RNG.uniform(0.0, 1.0))
+    time.sleep(at)
     children = up_children(up)
     assert len(children) == 3, up.text()
     t0 = time.monotonic()
     up.signal(signal.SIGKILL)  # the parent dies without a word: each child has the kernel's SIGTERM
-    wait_for(lambda: all(pid_gone(pid) for pid in children), EXIT_S, "the orphans to stop (PR_SET_PDEATHSIG)")
+    try:
+        wait_for(lambda: all(pid_gone(pid) for pid in children), EXIT_S, "the orphans to stop (PR_SET_PDEATHSIG)")
+    except AssertionError:
+        raise AssertionError(f"still there after {EXIT_S} s: {describe([p for p in children if not pid_gone(p)])}"
+                             f"\n{up.text()}") from None
     assert time.monotonic() - t0 < EXIT_S
     wait_for(lambda: up.matching(r"core: stopped;") and up.matching(r"sitl\[\d+\]: stopped at"), 1.0,
              "both to say they stopped")
     assert_files_whole(tmp_path)
+
+
+@pytest.mark.parametrize("at", KILL_AT[1:], ids=lambda at: f"SIGKILL@{at:g}s")
+def test_an_up_whose_core_dies_stops_the_rest_and_exits_1_within_2_s(spawn, tmp_path, at):
+    up = spawn([*up_args(tmp_path, free_instance()), "--no-gcs"])
+    up.wait_line(r"sitl\[\d+\]: core connected")
+    time.sleep(at)
+    sitl_pid, core_pid = up_children(up)
+    t0 = time.monotonic()
+    os.kill(core_pid, signal.SIGKILL)
+    left = []
+    assert up.wait(START_S, then=lambda: left.extend(p for p in (sitl_pid,) if Path(f"/proc/{p}").exists())) == 1
+    assert time.monotonic() - t0 < EXIT_S, up.text()
+    assert not left, f"`up` exited, the simulator {sitl_pid} still there:\n{up.text()}"
+    assert_state_log_whole(tmp_path / "state.log", up.wait_line(r"sitl\[\d+\]: stopped at t = "))
 
 
 @pytest.mark.parametrize("sitl_at,sitl_sig", SITL_MOMENTS, ids=ids(SITL_MOMENTS))
