@@ -191,7 +191,7 @@ def run(args) -> int:
         _close("the tick log", flog.close)  # pending records and the END record: a log of a clean stop is whole
         if face is not None:
             _close("the MAVLink links", face.close)  # the .tlog with them
-        _close("the stderr", lambda: loop.say(f"stopped; {loop.stats.text()}; non-finite outputs {core.nonfinite}"))
+        _close("the last line", lambda: loop.say(f"stopped; {loop.stats.text()}; non-finite outputs {core.nonfinite}"))
         if args.stats:
             _close("the statistics", lambda: write_stats(args.stats, loop, core))
         if telemetry is not None:
@@ -211,12 +211,13 @@ def _leave(session, code: int) -> int:
 
 
 def _close(what: str, close) -> None:
-    """One step of the clean-up; a failure is said and does not keep the next steps from running."""
+    """One step of the clean-up (`what` it closes or writes); a failure is said and does not keep the next steps
+    from running."""
     try:
         close()
     except Exception as e:
         try:
-            print(f"core: closing {what} failed ({type(e).__name__}: {e})", file=sys.stderr, flush=True)
+            print(f"core: {what} failed at the stop ({type(e).__name__}: {e})", file=sys.stderr, flush=True)
         except (OSError, ValueError):  # stderr itself is gone (its reader died): nothing to tell
             pass
 
