@@ -155,8 +155,8 @@ class SimLink:
         if self._interrupted:
             return "stopped"
         if received:
-            return (f"{peer} sent {HELLO_S:g} s of bytes but no simulator state: another program holds the "
-                    f"simulator's port")
+            return (f"{peer} sent bytes for {HELLO_S:g} s, none of them a simulator state: another program holds "
+                    f"the simulator's port")
         return (f"{peer} accepted the connection but sent nothing in {HELLO_S:g} s: not a simulator (another program "
                 f"holds its port) or a stuck one")
 
