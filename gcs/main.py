@@ -9,9 +9,19 @@ run's token (gcs/access.py): it is printed here, and the token may be given in t
 from __future__ import annotations
 
 import sys
+import traceback
 
 from flightproto.ports import ONBOARD_LOCAL_BASE
-from flightproto.process import Stop, add_zenoh_options, check_zenoh, fail, install_stop_handlers, leave_now
+from flightproto.process import (
+    EXIT_DEADLINE_S,
+    Stop,
+    add_zenoh_options,
+    arm_exit_deadline,
+    check_zenoh,
+    fail,
+    install_stop_handlers,
+    leave_now,
+)
 
 
 def add_parser(sub) -> None:
@@ -76,15 +86,23 @@ def run(args) -> int:
               f"here can load it, and whoever holds its link (its token) can command every vehicle; plain HTTP "
               f"carries the token unencrypted, so use this only on a network you trust (or bind to loopback and "
               f"tunnel: ssh -L {args.port}:127.0.0.1:{args.port})", file=sys.stderr, flush=True)
-    install_stop_handlers()
+    # A stop signal raises Stop in the page's loop (its waits end at once) and bounds the rest of the process's life.
+    install_stop_handlers(exit_within_s=EXIT_DEADLINE_S, prog="gcs")
+    code = 0
     try:
         station.run(args.duration)
     except Stop:
         pass
-    closed = station.close()
-    refused = ", ".join(f"{n} for their {kind}" for kind, n in sorted(station.guard.refused.items())) or "none"
-    print(f"gcs: stopped; {station.feed.received} records received, {station.feed.malformed} malformed and "
-          f"{station.feed.unknown_version} of an unknown version dropped; page requests refused: {refused}",
-          file=sys.stderr, flush=True)
-    # a zenoh peer still trying to take over the default endpoint cannot close quickly: leave at once
-    return 0 if closed else leave_now(0)
+    except Exception:  # a bug in the page's loop: said, and the process still leaves (exit 1) within the deadline
+        traceback.print_exc()
+        code = 1
+    finally:
+        # zenoh runs Python callbacks on a non-daemon thread: the interpreter's own shutdown would wait for it
+        # for ever, so the clean-up is bounded and the process leaves with os._exit (leave_now) in any case.
+        arm_exit_deadline("gcs", code)
+        station.close()
+        refused = ", ".join(f"{n} for their {kind}" for kind, n in sorted(station.guard.refused.items())) or "none"
+        print(f"gcs: stopped; {station.feed.received} records received, {station.feed.malformed} malformed and "
+              f"{station.feed.unknown_version} of an unknown version dropped; page requests refused: {refused}",
+              file=sys.stderr, flush=True)
+    return leave_now(code)

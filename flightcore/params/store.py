@@ -148,6 +148,8 @@ def _declare(g: GainSet) -> tuple[ParamDef, ...]:
         _real("NAV_MC_ALT_RAD", 0.8, 0.05, 10.0, "m", "waypoint acceptance altitude (vertical radius)"),
         _real("COM_DL_LOSS_T", 10.0, 1.0, 300.0, "s", "GCS heartbeat loss before the data-link failsafe"),
         _int("NAV_DLL_ACT", 0, 0, 3, "data-link loss action: 0 off, 1 hold, 2 return, 3 land"),
+        _int("MAV_SIGN_CFG", 2, 0, 2, "MAVLink signing once a key is set: 0 sign only what the vehicle sends, "
+             "1 require it except on the onboard link, 2 require it on every link"),
         _real("COM_OF_LOSS_T", 1.0, 0.1, 60.0, "s", "offboard setpoint loss before its failsafe"),
         _int("COM_OBL_RC_ACT", 0, 0, 3, "offboard loss action: 0 hold, 1 return, 2 land, 3 off"),
         _int("GF_ACTION", 1, 0, 3, "geofence breach action: 0 off, 1 hold, 2 return, 3 land"),
@@ -231,10 +233,11 @@ class ParamStore:
             v = int(v)
         if not d.min <= v <= d.max:
             return SetResult(False, old, f"{name} = {v:g} is outside [{d.min:g}, {d.max:g}] {d.unit}".rstrip())
-        try:  # checked on a copy: the saver thread's snapshot must never see a value that is then refused
-            self.gains({**self.values, name: v})
-        except InvalidGains as e:
-            return SetResult(False, old, f"{name} = {v:g} refused: {e}")
+        if name in GAIN_PARAMS:  # only these make the gain set (a non-gain set is 3x cheaper without the check)
+            try:  # checked on a copy: the saver thread's snapshot must never see a value that is then refused
+                self.gains({**self.values, name: v})
+            except InvalidGains as e:
+                return SetResult(False, old, f"{name} = {v:g} refused: {e}")
         self.values[name] = v
         self.version += 1
         if self.on_change is not None:

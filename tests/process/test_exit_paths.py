@@ -278,8 +278,6 @@ def test_the_ground_station_stops_within_2_s_of_a_signal(spawn, at, sig):
     expected(code, sig, ready, gcs)
 
 
-@pytest.mark.xfail(strict=True, reason="gcs/main.py: an error in the page's loop leaves the station unclosed and the "
-                   "process in threading's shutdown, waiting forever for zenoh's non-daemon callback thread")
 def test_a_ground_station_that_fails_exits_1_within_2_s(spawn, tmp_path, monkeypatch):
     with monkeypatch.context() as m:
         faulty(m, tmp_path, "gcs.app:GroundStation.run:1")  # an error that escapes the page's loop

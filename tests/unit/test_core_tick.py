@@ -40,6 +40,7 @@ def test_disarmed_means_motors_stopped():
 
 def test_the_tick_record_holds_what_the_tick_saw_and_did():
     c = core()
+    c.tick(6000, AT_REST)  # the first state on the ground (a first state in the air would be taken over)
     m = AT_REST._replace(z_m=0.3, vz_nwu_mps=0.1)
     rec = c.tick(7000, m)
     assert isinstance(rec, TickRecord) and c.last is rec
