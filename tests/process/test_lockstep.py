@@ -605,7 +605,7 @@ def test_a_stop_signal_during_decoding_stops_the_core(monkeypatch, kind):
         link.mav.decode = decode_while_sigterm_arrives
     else:
         monkeypatch.setattr(target, name, decode_while_sigterm_arrives)
-    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGHUP)
     install_stop_handlers()
     try:
         with pytest.raises(Stop):
@@ -613,6 +613,7 @@ def test_a_stop_signal_during_decoding_stops_the_core(monkeypatch, kind):
     finally:
         signal.signal(signal.SIGTERM, old[0])
         signal.signal(signal.SIGINT, old[1])
+        signal.signal(signal.SIGHUP, old[2])
     assert link.bad_frames == 0, "the stop request was counted as a bad frame and swallowed"
 
 
