@@ -124,7 +124,8 @@ def run(args) -> int:
     if not args.no_telemetry:  # opened before pinning: zenoh's own threads keep every CPU
         from flightproto.zenoh_session import open_session
         try:
-            session = open_session(args.zenoh_connect, args.zenoh_listen, args.zenoh_mode)
+            session = open_session(args.zenoh_connect, args.zenoh_listen, args.zenoh_mode,
+                                   config_file=args.zenoh_config)
         except Exception as e:  # zenoh raises its own ZError
             return fail("core", f"cannot open the zenoh session ({e})")
     pin_cpu(args.cpu)

@@ -158,6 +158,9 @@ def add_zenoh_options(p) -> None:
                    help="also listen on this zenoh endpoint (repeatable)")
     p.add_argument("--zenoh-mode", default="peer", choices=("peer", "client"),
                    help="peer (default: meshes on loopback, no router needed) or client of --zenoh-connect")
+    p.add_argument("--zenoh-config", metavar="FILE", default=None,
+                   help="a zenoh config (JSON5) every session starts from, e.g. a login for an authenticated router "
+                        "(docs/telemetry.md; default $FLIGHTSTACK_ZENOH_CONFIG)")
 
 
 def check_zenoh(args) -> str | None:
@@ -165,6 +168,9 @@ def check_zenoh(args) -> str | None:
         proto, _, rest = e.partition("/")
         if proto not in ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream") or not rest:
             return f"zenoh endpoint {e!r} is not of the form tcp/HOST:PORT"
+    config = getattr(args, "zenoh_config", None)
+    if config is not None and not os.path.isfile(config):
+        return f"--zenoh-config {config}: no such file"
     if args.zenoh_mode == "client" and not args.zenoh_connect:
         return "--zenoh-mode client needs --zenoh-connect ENDPOINT"
     for e in args.zenoh_connect:  # zenoh itself would retry in silence: say so now instead

@@ -150,7 +150,8 @@ def _per_vehicle(path: str, k: int, n: int) -> str:
 
 def zenoh_args(args) -> list[str]:
     out = [f"--zenoh-connect={e}" for e in args.zenoh_connect] + [f"--zenoh-listen={e}" for e in args.zenoh_listen]
-    return out + ["--zenoh-mode", args.zenoh_mode]
+    out += ["--zenoh-mode", args.zenoh_mode]
+    return out + (["--zenoh-config", args.zenoh_config] if args.zenoh_config else [])
 
 
 class Launcher:

@@ -44,7 +44,8 @@ class PortTaken(OSError):
 
 class GroundStation:
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, connect=(), listen=(), mode: str = "peer",
-                 out=None, select: int | None = None, vehicle_hosts: dict | None = None, token: str | None = None):
+                 out=None, select: int | None = None, vehicle_hosts: dict | None = None, token: str | None = None,
+                 zenoh_config: str | None = None):
         self.out = out or sys.stderr
         self.feed = Feed(err=self.out)
         # zenoh's callbacks need the GIL to take a record in: let the page's work hand it over quickly.
@@ -55,7 +56,7 @@ class GroundStation:
             self.server.stop()
             raise PortTaken(f"TCP port {port} on {host} is taken (another ground station?); choose --port")
         self.url = self.access.url  # the token included: the page's only way in
-        self.session = open_session(connect, listen, mode)
+        self.session = open_session(connect, listen, mode, config_file=zenoh_config)
         self._sub = self.session.declare_subscriber(f"{schema.PREFIX}/**", self.feed.on_sample)
         self.models: dict[int, VehicleModel] = {}
         self.links: dict[int, VehicleLink] = {}

@@ -74,7 +74,8 @@ def run(args) -> int:
 
     try:
         station = GroundStation(args.host, args.port, args.zenoh_connect, args.zenoh_listen, args.zenoh_mode,
-                                select=args.select, vehicle_hosts=hosts, token=token)
+                                select=args.select, vehicle_hosts=hosts, token=token,
+                                zenoh_config=args.zenoh_config)
     except PortTaken as e:
         return fail("gcs", str(e))
     except Exception as e:  # zenoh's ZError when a session cannot open

@@ -195,13 +195,19 @@ def test_no_credentials_an_unknown_user_or_a_wrong_password_get_no_session(route
                       "the right one": True}
 
 
-def test_a_core_with_wrong_credentials_says_so_and_exits_2(router, secrets, tmp_path):
+@pytest.mark.parametrize("given_by", ["environment", "--zenoh-config"])
+def test_a_core_with_wrong_credentials_says_so_and_exits_2(router, secrets, tmp_path, given_by):
     wrong = tmp_path / "vehicle.json5"
     usrpwd = {"user": f"vehicle-{VEHICLE}", "password": "not-the-password"}
     wrong.write_text(json.dumps({"transport": {"auth": {"usrpwd": usrpwd}}}))
+    env = {k: v for k, v in os.environ.items() if k != CONFIG_ENV}
+    if given_by == "environment":
+        env[CONFIG_ENV], option = str(wrong), []
+    else:
+        option = ["--zenoh-config", str(wrong)]
     r = subprocess.run([sys.executable, "-m", "flightstack.cli", "core", "--instance", "0", "--no-mavlink",
-                        "--zenoh-mode", "client", "--zenoh-connect", router.endpoint],
-                       env={**os.environ, CONFIG_ENV: str(wrong)}, capture_output=True, text=True, timeout=START_S)
+                        "--zenoh-mode", "client", "--zenoh-connect", router.endpoint, *option],
+                       env=env, capture_output=True, text=True, timeout=START_S)
     assert r.returncode == 2, r.stderr  # and not a core waiting for ever (the timeout above)
     assert "cannot open the zenoh session" in r.stderr and f"check the credentials in {wrong}" in r.stderr, r.stderr
     assert f"within {CLIENT_OPEN_TIMEOUT_S:g} s" in r.stderr
