@@ -169,6 +169,19 @@ def test_mav_sign_cfg_1_spares_the_onboard_link_and_0_requires_nothing(keyed):
     assert api.expect("HEARTBEAT").get_signed() is False and keyed.links["api"].status()["signing"] == "on"
 
 
+def test_mav_sign_cfg_is_changed_only_by_a_signed_param_set(keyed):
+    """MAV_SIGN_CFG 1 lets unsigned frames in on the onboard link; one of them must not switch signing off."""
+    keyed.face.params.set("MAV_SIGN_CFG", 1)
+    onboard = keyed.client("onboard")
+    onboard.set_param("MAV_SIGN_CFG", 0, int32=True)  # unsigned: answered with the value in force
+    assert keyed.face.params.get("MAV_SIGN_CFG") == 1
+    onboard.text(lambda t: t.startswith("MAV_SIGN_CFG changes only in a signed PARAM_SET"), timeout_s=1)
+    assert cruise(onboard) > 0  # other parameters still read unsigned on that link
+    onboard.setup_signing(KEY)
+    onboard.set_param("MAV_SIGN_CFG", 0, int32=True)
+    assert keyed.face.params.get("MAV_SIGN_CFG") == 0
+
+
 # --- SETUP_SIGNING ----------------------------------------------------------------------------------------------
 
 def setup_signing(c, key: bytes, timestamp: int = 1) -> None:

@@ -92,7 +92,7 @@ class MavlinkFace:
         self.streams = Streams(self.sysid, c, home)
         self.router = r = Router(self.sysid, self.statustext)
         self.missions = Missions(c, home, self.statustext, self.send_all, self.broadcast, clock)
-        self.parameters = p = Parameters(self.sysid, params, core, self.statustext)
+        self.parameters = p = Parameters(self.sysid, params, core, self.statustext, lambda: self.signing.active)
         self.setpoints = Setpoints(c, home, lambda: self._t_us, self.statustext)
         self.commands = Commands(c, home, lambda: params.get("MIS_TAKEOFF_ALT"), lambda: self.record,
                                  self.streams, self.missions, self.broadcast, self.statustext)

@@ -30,11 +30,15 @@ def _name(param_id) -> str:
 # PARAM_VALUEs of a listing sent per link and service: PX4 sends up to 20 per pass of its MAVLink loop over UDP
 # (3 on a radio). At 250 services/s that is 5000 a second, the whole list in a few services.
 PARAMS_PER_SERVICE = 20
+SIGNED_ONLY = frozenset({"MAV_SIGN_CFG"})  # parameters that weaken the links' defences: set only signed
 
 
 class Parameters:
-    def __init__(self, sysid: int, store: ParamStore, core, say: Callable[[str, Severity], None]):
+    def __init__(self, sysid: int, store: ParamStore, core, say: Callable[[str, Severity], None],
+                 signing_active: Callable[[], bool] = lambda: False):
+        """`signing_active()`: whether the vehicle has a signing key (then MAV_SIGN_CFG changes only signed)."""
         self.store, self.core, self.say = store, core, say
+        self.signing_active = signing_active
         self.mav = new_mavlink(sysid, 1)
         self._listing: dict[object, int] = {}  # link → the next index of its listing (PX4's _send_all_index)
         self._pending: set[str] = set()  # changes queued for the next tick boundary: "gains", "settings"
@@ -79,6 +83,11 @@ class Parameters:
             self.say(f"unknown parameter {_name(msg.param_id)}", Severity.WARNING)
             return
         d = self.store.by_index(i)
+        if d.name in SIGNED_ONLY and self.signing_active() and not msg.get_signed():
+            # MAV_SIGN_CFG 1 lets unsigned frames in on the onboard link: they must not lift signing everywhere
+            link.send(self.value(i))
+            self.say(f"{d.name} changes only in a signed PARAM_SET while signing is on", Severity.WARNING)
+            return
         result = self.store.set(d.name, from_param_set(msg.param_value, msg.param_type, d.type is ParamType.INT32))
         link.send(self.value(i))  # the value now in force, accepted or not
         if not result.accepted:
