@@ -51,6 +51,8 @@ def add_parser(sub) -> None:
     c.add_argument("--log-dir", type=Path, default=None,
                    help="where each run's logs go: the GCS link's .tlog and the 1 kHz tick's .corelog "
                         "(default: $XDG_DATA_HOME/flightstack/instance-I/logs)")
+    c.add_argument("--tlog-max-mb", type=float, default=512.0, metavar="MB",
+                   help="the .tlog stops growing at this size (MiB; what it no longer takes is counted and said once)")
     c.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
     c.add_argument("--busy-poll", action="store_true", help="spin on the socket instead of sleeping (a CPU each)")
     add_zenoh_options(c)
@@ -152,7 +154,8 @@ def run(args) -> int:
     if not args.no_mavlink:
         try:
             tlog = new_tlog_path(log_dir)
-            face = MavlinkFace(args.instance, core, params, home, args.mavlink_host, tlog, args.mavlink_remote)
+            face = MavlinkFace(args.instance, core, params, home, args.mavlink_host, tlog, args.mavlink_remote,
+                               tlog_max_bytes=int(args.tlog_max_mb * 1024 * 1024))
             gcs, api, onboard = mavlink_links(args.instance)
             print(f"core: MAVLink on udp {gcs.local} → {gcs.remote} (GCS), {api.local} → {api.remote} (API) and "
                   f"{onboard.local} → {onboard.remote} (onboard); GCS traffic logged to {tlog}", file=sys.stderr)

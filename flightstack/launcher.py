@@ -57,6 +57,7 @@ def add_parser(sub) -> None:
     p.add_argument("--stats", default=None, help="the core's tick-timing statistics (JSON), written at exit")
     p.add_argument("--params", default=None, help="the core's parameter file (default: one per instance)")
     p.add_argument("--log-dir", default=None, help="where the core writes each run's GCS-link .tlog")
+    p.add_argument("--tlog-max-mb", type=float, default=None, metavar="MB", help="each core's .tlog cap (default 512 MiB)")
     p.add_argument("--gcs-host", default="127.0.0.1", help="address the ground station's page binds to")
     p.add_argument("--gcs-port", type=int, default=8080, help="the ground station's TCP port")
     p.add_argument("--no-gcs", action="store_true", help="start no ground station (the vehicle still publishes)")
@@ -122,6 +123,8 @@ def build_children(args) -> list[Child]:
             core += ["--params", _per_vehicle(str(args.params), k, args.vehicles)]
         if args.log_dir:
             core += ["--log-dir", _per_vehicle(str(args.log_dir), k, args.vehicles)]
+        if args.tlog_max_mb is not None:
+            core += ["--tlog-max-mb", str(args.tlog_max_mb)]
         if args.no_telemetry:
             core.append("--no-telemetry")
         if sim_cpu is not None:
