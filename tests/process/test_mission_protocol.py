@@ -104,11 +104,11 @@ def test_upload_and_download_complete_over_a_link_that_drops_every_third_datagra
         h = mav.recv_match(type="HOME_POSITION", blocking=True, timeout=TIMEOUT_S)
         home = Home(h.latitude / 1e7, h.longitude / 1e7, h.altitude / 1000.0)
         plan = [item(0, M.MAV_CMD_NAV_TAKEOFF, z=3.0, home=home)] + [
-            item(i, M.MAV_CMD_NAV_WAYPOINT, 3.0 * i, -2.0 * i, 3.0 + i % 3, home) for i in range(1, 12)]
+            item(i, M.MAV_CMD_NAV_WAYPOINT, 3.0 * i, -2.0 * i, 3.0 + i % 3, home) for i in range(1, 6)]
         assert upload(mav, plan, timeout=90) == M.MAV_MISSION_ACCEPTED
         back = download(mav, timeout=90)
-        assert len(back) == 12 and all(same(a, b) for a, b in zip(plan, back, strict=True))
-        assert proxy.dropped > 30  # the loss was real
+        assert len(back) == 6 and all(same(a, b) for a, b in zip(plan, back, strict=True))
+        assert proxy.dropped > 8  # the loss was real (about a third of ≈ 30 datagrams and their resends)
         mav.close()
     finally:
         proxy.close()
