@@ -18,6 +18,7 @@ from pymavlink.dialects.v20 import common as M
 from vehicle_harness import InProcessVehicle
 
 from flightcore.io.loop import FACE_DIVISOR, LINK_BUDGET_US_PER_TICK, CoreLoop
+from flightcore.io.mavlink.link import DATAGRAM_MAX_BYTES
 from flightcore.io.params_saver import ParamSaver
 from flightcore.io.simlink import SimLinkClosed
 from flightcore.params.store import PARAMS
@@ -197,6 +198,37 @@ def test_the_budget_bounds_the_link_work_of_every_service_and_the_tick_counts_it
     link_us = lv.service_link_us(start_tick)
     assert all(us >= (r - c) / 1000 for us, (c, _, r) in zip(link_us, services, strict=True)), (link_us, services)
     assert lv.loop.stats.summary()["compute_us"]["p50"] < statistics.median(link_us)
+
+
+def test_a_datagram_packed_with_frames_is_cut_at_the_deadline_and_finished_at_the_next_service():
+    """One datagram of PX4's largest (8000 bytes) holds ≈ 150 PARAM_SETs, ≈ 8 ms of work: the deadline is kept
+    between two messages, not only between datagrams, and the rest of the datagram is taken first next time."""
+    lv = LoopedVehicle()
+    v = lv.v
+    gcs_client = v.client("gcs")
+    gcs = v.links["gcs"]
+    lv.fly(FACE_DIVISOR * 5)
+    one = param_sets(gcs_client, v.sysid, 1)[0]
+    per_datagram = DATAGRAM_MAX_BYTES // len(one)
+    packed = [b"".join(param_sets(gcs_client, v.sysid, per_datagram)) for _ in range(4)]
+    flood(gcs, packed, gcs_client.addr)
+    services: list[tuple[int, int, int]] = []
+    service = v.face.service
+
+    def timed_service(record, deadline_ns=None):
+        called = time.perf_counter_ns()
+        service(record, deadline_ns)
+        services.append((called, deadline_ns, time.perf_counter_ns()))
+
+    v.face.service = timed_service
+    lv.fly(FACE_DIVISOR * 3)
+    answered = len([m for m in gcs_client.drain() if m.get_type() == "PARAM_VALUE"])
+    assert gcs.drained == 1 and 0 < answered < per_datagram  # three services into the first datagram
+    overshoot_us = statistics.median(r - d for _, d, r in services) / 1000
+    assert overshoot_us < OTHER_WORK_US + 300, overshoot_us  # a message's work past the deadline, not a datagram's
+    lv.fly(FACE_DIVISOR * 400)  # every message of every datagram is taken in the end, none lost or counted bad
+    answered += len([m for m in gcs_client.drain() if m.get_type() == "PARAM_VALUE"])
+    assert answered == 4 * per_datagram and gcs.bad_frames == 0 and gcs.drained == 4
 
 
 def test_a_burst_of_list_requests_makes_one_paced_listing_that_every_client_link_receives():

@@ -5,9 +5,12 @@ serves (flightcore.io.mavlink.peers: its default remote always, and up to 8 rece
 on a non-blocking UDP socket (PX4's ports, flightproto.ports) that the core drains between ticks; tests put the
 same framing on memory (tests/vehicle_harness.py).
 
-The budget hook: `receive(deadline_ns)` stops taking datagrams once `time.perf_counter_ns()` passes the deadline
-(at least one is always taken, so a deadline set too tight starves no link); what is left stays in the socket's
-buffer for the next service, and what overflows that buffer is dropped by the kernel, as on any UDP link.
+The budget hook: `receive(deadline_ns)` yields the obeyable messages one at a time, each parsed as it is taken,
+and stops once `time.perf_counter_ns()` passes the deadline — between two messages, not only between datagrams, so
+a datagram packed with frames cannot hold the loop (what is left of it is kept and taken first at the next call).
+At least one message is always taken, so a deadline set too tight starves no link; the datagrams not read stay in
+the socket's buffer, and what overflows that buffer is dropped by the kernel, as on any UDP link. A datagram is read
+into at most DATAGRAM_MAX_BYTES, as PX4's receiver does (a longer one is cut, and its cut frame counted bad).
 """
 
 from __future__ import annotations
@@ -17,11 +20,12 @@ import time
 from collections.abc import Callable
 
 from flightcore.io.mavlink.peers import Peers
-from flightcore.io.mavlink.tlog import Tlog  # noqa: F401  (where the face and older callers took it from)
+from flightcore.io.mavlink.tlog import Tlog
 from flightproto.ports import LinkPorts
 from flightproto.simlink import new_mavlink
 
 MAX_DATAGRAMS = 32  # per link and call, whatever the deadline
+DATAGRAM_MAX_BYTES = 8000  # PX4's UDP receive buffer (mavlink_receiver.cpp, POSIX: buf[1600 * 5])
 _INVALID_SIGNATURE = "Invalid signature"  # pymavlink's reason for a frame its signing refused
 
 
@@ -41,6 +45,7 @@ class Link:
         self.mav = new_mavlink(system_id, 1)  # packs what we send (and numbers and signs it)
         self._system_id = system_id
         self.parser = self._new_parser()
+        self._unfinished = None  # the messages still to take of a datagram left part-way (a generator)
         self.received = 0  # valid frames (right CRC), before the checks below
         self.bad_frames = 0
         self.signing_rejected = 0  # unsigned, badly signed or replayed where signing is required
@@ -62,37 +67,39 @@ class Link:
     def reset_parser(self) -> None:
         self.parser = self._new_parser()
 
-    def accept(self, data: bytes, addr) -> list:
-        """The messages of one received datagram that may be obeyed; the rest counted, never raised. A sender of
-        such a message becomes a peer (where signing is required, only by a signed one): garbage, forgeries and
-        allow-listed unsigned heartbeats cannot take a place in the peer table."""
+    def accept(self, data: bytes, addr):
+        """The messages of one received datagram that may be obeyed, parsed one at a time as the caller takes
+        them (a generator); the rest counted, never raised. A sender of such a message becomes a peer (where
+        signing is required, only by a signed one): garbage, forgeries and allow-listed unsigned heartbeats cannot
+        take a place in the peer table."""
         if self.tlog is not None:
             self.tlog.write(data)
-        out = []
         peer = False
         signed_only = self.signing is not None and self.signing.required(self)
-        for msg in self.parser.parse_buffer(data) or ():
+        parser = self.parser
+        msg = parser.parse_char(data)
+        while msg is not None:
             if msg.get_type() == "BAD_DATA":
                 if msg.reason == _INVALID_SIGNATURE:
                     self.received += 1
                     self.signing_rejected += 1
                 else:
                     self.bad_frames += 1
-                continue
-            self.received += 1
-            if msg.get_srcSystem() == self._system_id:  # another "us": a spoof or a loop, never obeyed
-                self.own_sysid += 1
-                continue
-            out.append(msg)
-            peer = peer or not signed_only or msg.get_signed()
-        if peer:
-            self.peers.heard(addr)
-        if self.parser.buf_len():
+            else:
+                self.received += 1
+                if msg.get_srcSystem() == self._system_id:  # another "us": a spoof or a loop, never obeyed
+                    self.own_sysid += 1
+                else:
+                    if not peer and (not signed_only or msg.get_signed()):
+                        peer = True
+                        self.peers.heard(addr)  # before the message is handled: its answer goes to its sender
+                    yield msg
+            msg = parser.parse_char(b"")
+        if parser is self.parser and parser.buf_len():
             # A frame cut off at the end of a datagram never continues in the next one (UDP keeps
             # boundaries): drop it, or it would swallow the next sender's good frame.
             self.bad_frames += 1
             self.reset_parser()
-        return out
 
     def send(self, msg) -> None:
         """Pack (number, sign) once; to every peer of the link."""
@@ -104,18 +111,29 @@ class Link:
             self._transmit(data, addr)
 
     def receive(self, deadline_ns: int | None = None):
-        """The messages of the datagrams waiting, each parsed on its own, as the caller takes them: at most
-        MAX_DATAGRAMS, and none more once `time.perf_counter_ns()` is past `deadline_ns` (after the first). A
-        generator, so that the deadline holds the handling of what was taken as well as its parsing."""
+        """The messages waiting, as the caller takes them (a generator: each is parsed when taken and handled
+        before the next is parsed): from at most MAX_DATAGRAMS new datagrams, and none more once
+        `time.perf_counter_ns()` is past `deadline_ns` (after the first message). A datagram left part-way is
+        finished first at the next call."""
         if self.signing is not None:
             self.signing.stamp(self)
-        for n in range(MAX_DATAGRAMS):
-            if n and deadline_ns is not None and time.perf_counter_ns() >= deadline_ns:
+        datagrams = 0
+        while True:
+            if self._unfinished is None:
+                if datagrams == MAX_DATAGRAMS:
+                    return
+                datagram = self._next_datagram()
+                if datagram is None:
+                    return
+                datagrams += 1
+                self._unfinished = self.accept(*datagram)
+            msg = next(self._unfinished, None)
+            if msg is None:
+                self._unfinished = None
+                continue
+            yield msg
+            if deadline_ns is not None and time.perf_counter_ns() >= deadline_ns:
                 return
-            datagram = self._next_datagram()
-            if datagram is None:
-                return
-            yield from self.accept(*datagram)
 
     def status(self) -> dict:
         """What link_status reports of this link."""
@@ -157,7 +175,7 @@ class UdpLink(Link):
 
     def _next_datagram(self) -> tuple[bytes, tuple] | None:
         try:
-            return self.sock.recvfrom(65536)
+            return self.sock.recvfrom(DATAGRAM_MAX_BYTES)  # a longer datagram is cut, as PX4 reads it
         except BlockingIOError:
             return None
         except OSError:  # e.g. ICMP port unreachable from an earlier send: nothing to read
