@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import common as M
 
 from flightproto import params_wire, signing
 from flightproto.modes import PX4_MODES, SHORT_NAMES
-from flightproto.ports import onboard_port
+from flightproto.ports import onboard_client_port, onboard_port
 from flightproto.statustext import Joiner
 from groundtools.missionclient import MissionClient, MissionError, connect
 
@@ -62,7 +62,15 @@ class VehicleLink:
         self._thread.start()
 
     def _pin(self, host: str) -> bool:
-        """Connect the UDP socket to the vehicle's port: only its datagrams are read then."""
+        """Bind the UDP socket to the onboard link's default remote (14030 + I), the address the vehicle always
+        serves, so that no other sender can take the page's place among the link's peers; then connect it to
+        the vehicle's port: only its datagrams are read."""
+        own = onboard_client_port(self.instance)
+        try:
+            self.conn.port.bind(("127.0.0.1" if host in ("127.0.0.1", "localhost") else "0.0.0.0", own))
+        except OSError as e:  # another ground station of this vehicle has it: still usable, as one of the peers
+            self.say(f"cannot bind UDP {own}, the onboard link's default client port ({e.strerror}): this page is "
+                     f"one of the vehicle's peers there, and may be crowded out")
         try:
             self.conn.port.connect((socket.gethostbyname(host), onboard_port(self.instance)))
             return True
