@@ -91,6 +91,8 @@ def check_args(args) -> str | None:
         instance_error(args.instance), choice_error("config", args.config, GAIN_SETS), cpu_error(args.cpu),
         choice_error("controller", args.controller, CONTROLLER_NAMES),
         None if hover_ok else f"--hover altitude must be in (0, 500] m, got {args.hover}",
+        None if math.isfinite(args.tlog_max_mb) and args.tlog_max_mb > 0
+        else f"--tlog-max-mb must be a positive size in MiB, got {args.tlog_max_mb}",
     ) or check_zenoh(args)  # last: it may try to reach a router
 
 
@@ -98,6 +100,17 @@ EXIT_CRASH = 1  # an error: its traceback is printed
 
 
 def run(args) -> int:
+    """`flightstack core` (see _run); an error while it sets up (before the loop's own clean-up is in place) is
+    said with its traceback and bounded like every other way out: exit 1 within EXIT_DEADLINE_S."""
+    try:
+        return _run(args)
+    except Exception:
+        traceback.print_exc()
+        arm_exit_deadline("core", EXIT_CRASH)
+        return leave_now(EXIT_CRASH)
+
+
+def _run(args) -> int:
     """Exit codes: 0 after a stop signal (SIGTERM, SIGINT, SIGHUP); 3 when the simulator went away with
     `--exit-on-sim-loss`; 1 after an error (its traceback printed); 2 for bad arguments, a port or a file it cannot
     use. Every way out closes the files first (parameters, the tick log and its END record, the .tlog), then the

@@ -253,6 +253,16 @@ def test_a_core_that_fails_exits_1_within_2_s_with_its_files_whole(spawn, tmp_pa
     assert sitl.running(), sitl.text()  # it waits for the next core
 
 
+def test_a_core_that_fails_while_it_sets_up_exits_1_within_2_s(spawn, tmp_path, monkeypatch):
+    """An error after its telemetry started (a zenoh queryable: its callback thread is not a daemon) but before its
+    loop's clean-up is in place: without a bound, that thread would hold the interpreter's shutdown for ever."""
+    n = free_instance()
+    with monkeypatch.context() as m:
+        faulty(m, tmp_path, "flightcore.main:SimLossBeacon.__init__:1")  # after the telemetry has started
+        core = spawn(["core", "--instance", n, "--params", tmp_path / "params.json", "--log-dir", tmp_path / "logs"])
+        assert failed_within(core, "the core") == 1
+
+
 def test_a_simulator_that_fails_exits_1_and_its_core_3_each_within_2_s(spawn, tmp_path, monkeypatch):
     n = free_instance()
     log = tmp_path / "state.log"
