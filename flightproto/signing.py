@@ -14,7 +14,8 @@ key moves between PX4 and flightstack as a file: 52 bytes, little-endian —
 PX4's older unversioned record (the key and the timestamp alone, 40 bytes) is read too. An all-zero key with a
 zero timestamp is PX4's "signing disabled" record: `load_key` gives None for it, as for a missing file. Anything
 else is a `SigningKeyError` (an OSError and a ValueError) naming the file and what is wrong: a broken key file
-must not silently turn signing off. The file is written atomically (a temporary file in the same directory, fsync, rename) with mode 0600.
+must not silently turn signing off. The file is written atomically (a temporary file in the same directory, fsync,
+rename) with mode 0600.
 """
 
 from __future__ import annotations

@@ -34,6 +34,7 @@ class Child:
     name: str
     argv: list[str]
     proc: subprocess.Popen | None = None
+    env: dict[str, str] | None = None  # its own environment (the gcs's holds the page's token), else up's
 
 
 def add_parser(sub) -> None:
@@ -57,7 +58,7 @@ def add_parser(sub) -> None:
     p.add_argument("--stats", default=None, help="the core's tick-timing statistics (JSON), written at exit")
     p.add_argument("--params", default=None, help="the core's parameter file (default: one per instance)")
     p.add_argument("--log-dir", default=None, help="where the core writes each run's GCS-link .tlog")
-    p.add_argument("--tlog-max-mb", type=float, default=None, metavar="MB", help="each core's .tlog cap (default 512 MiB)")
+    p.add_argument("--tlog-max-mb", type=float, default=512.0, metavar="MB", help="each core's .tlog cap (MiB)")
     p.add_argument("--gcs-host", default="127.0.0.1", help="address the ground station's page binds to")
     p.add_argument("--gcs-port", type=int, default=8080, help="the ground station's TCP port")
     p.add_argument("--no-gcs", action="store_true", help="start no ground station (the vehicle still publishes)")
@@ -123,8 +124,7 @@ def build_children(args) -> list[Child]:
             core += ["--params", _per_vehicle(str(args.params), k, args.vehicles)]
         if args.log_dir:
             core += ["--log-dir", _per_vehicle(str(args.log_dir), k, args.vehicles)]
-        if args.tlog_max_mb is not None:
-            core += ["--tlog-max-mb", str(args.tlog_max_mb)]
+        core += ["--tlog-max-mb", str(args.tlog_max_mb)]
         if args.no_telemetry:
             core.append("--no-telemetry")
         if sim_cpu is not None:
@@ -169,7 +169,7 @@ class Launcher:
     def start(self) -> None:
         me = os.getpid()
         for c in self.children:
-            c.proc = subprocess.Popen(c.argv, start_new_session=True, preexec_fn=lambda: die_with_parent(me))
+            c.proc = subprocess.Popen(c.argv, start_new_session=True, preexec_fn=lambda: die_with_parent(me), env=c.env)
 
     def watch(self) -> int:
         """Until a child exits or a stop is asked for → exit code."""
@@ -280,10 +280,13 @@ def run_up(args) -> int:
         from gcs.access import TOKEN_ENV, TokenError, page_token
 
         try:
-            os.environ[TOKEN_ENV] = gcs_token = page_token()
+            gcs_token = page_token()
         except TokenError as e:
             print(f"flightstack up: error: {e}", file=sys.stderr)
             return 2
+        for c in children:  # only the gcs gets it: the simulators and cores have no use for it
+            env = {k: v for k, v in os.environ.items() if k != TOKEN_ENV}
+            c.env = {**env, TOKEN_ENV: gcs_token} if c.name == "gcs" else env
     launcher.start()
     placement = resolve_placement(args.placement, args.speed, args.vehicles)
     sim_cpu, core_cpu = _cpus(placement)

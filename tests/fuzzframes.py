@@ -1,7 +1,8 @@
 """MAVLink frames for fuzzing the vehicle's links: noise, mutated and cut frames, and every message the dialect
 knows with random fields and a right CRC (half of them addressed to the vehicle if asked, so that their handlers
 really run: a deterministic seed keeps what they do to a flight the same from run to run).
-Used by tests/closed_loop/test_mavlink_fuzz_inprocess.py (in process) and tests/process/test_fuzz_links.py (over UDP)."""
+Used by tests/closed_loop/test_mavlink_fuzz_inprocess.py (in process) and tests/process/test_fuzz_links.py
+(over UDP)."""
 
 from __future__ import annotations
 

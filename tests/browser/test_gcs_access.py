@@ -21,6 +21,7 @@ import socket
 import threading
 import time
 from functools import partial
+from pathlib import Path
 
 import msgspec
 import pytest
@@ -46,6 +47,7 @@ from websockets.sync.client import connect
 from flightproto import signing
 from flightproto import telemetry as schema
 from flightproto.ports import api_port, onboard_port
+from gcs.access import TOKEN_ENV
 from groundtools.missionclient import connect as connect_mavlink
 
 TIMEOUT_S = 30.0
@@ -151,6 +153,22 @@ def forged(station):
     with ws_open(station, f"/?token={station.token}", origin=station.origin) as conn:
         ids = button_ids(conn, ("Arm", "Disarm"))
     return {label: click_messages(uuid) for label, uuid in ids.items()}
+
+
+def test_only_the_ground_station_holds_the_token(station):
+    """`up` hands the page's token to the gcs alone, in its environment: not on a command line (ps), and not to the
+    simulator or the core."""
+    def environ(pid: int) -> dict:
+        raw = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+        return dict(item.decode(errors="replace").split("=", 1) for item in raw if b"=" in item)
+
+    pids = {name: int(station.up.wait_line(rf"^up: {name}\s+pid \d+", stream="out").split("pid ")[1].split(":")[0])
+            for name in ("sitl", "core", "gcs")}
+    assert environ(pids["gcs"]).get(TOKEN_ENV) == station.token
+    for name in ("sitl", "core"):
+        assert TOKEN_ENV not in environ(pids[name]), name
+    for pid in pids.values():
+        assert station.token not in Path(f"/proc/{pid}/cmdline").read_text()
 
 
 def test_a_raw_websocket_needs_the_pages_origin_and_host_and_the_token(station, forged):

@@ -1,7 +1,7 @@
 """The vehicle's MAVLink face in the real processes, a few smoke tests per link over loopback UDP with real pymavlink
 clients, at `--speed 0` (what they check runs on simulated time). What the face does is tested against an
-in-process vehicle in tests/closed_loop/test_mavlink_face_inprocess.py; here: PX4's ports and links, a real mavutil client, the
-.tlog, the parameter file across a clean stop and a kill -9, and the failsafes of a core without MAVLink."""
+in-process vehicle in tests/closed_loop/test_mavlink_face_inprocess.py; here: PX4's ports and links, a real mavutil
+client, the .tlog, the parameter file across a clean stop and a kill -9, and the failsafes of a core without MAVLink."""
 
 import json
 import math
