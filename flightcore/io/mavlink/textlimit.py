@@ -1,7 +1,8 @@
 """A token bucket for STATUSTEXT, on simulated time: a burst of BURST texts, then RATE_HZ. A flood of refused
 commands (each explained in a text) must not turn into a flood of texts on every link; what is held back is
 counted, and the face says how many once texts flow again (the count takes a token too). PX4 bounds its texts
-the same way in effect: its mavlink_log queue holds a few messages and the STATUSTEXT stream drains it at a bounded rate."""
+the same way in effect: its mavlink_log queue holds a few messages and the STATUSTEXT stream drains it at a
+bounded rate."""
 
 from __future__ import annotations
 
