@@ -257,8 +257,8 @@ class GroundStation:
                 model.place(self._offset((snap["status"] or {}).get("origin")))
                 model.paths(snap["trail"], snap["ref_trail"])
                 model.mission(snap["mission"])
-                link = self.links.get(sysid)  # a vehicle never selected has no link: nothing to tell
-                model.marks(lost=age > STALE_S, unverified=link is not None and mavlink_state(link) == "unverified")
+                link = self.links.get(sysid)  # a vehicle never selected has no link: not checked yet
+                model.marks(lost=age > STALE_S, mavlink=mavlink_state(link) if link is not None else "unchecked")
         self.frames += 1
 
     def _offset(self, origin) -> tuple[float, float, float]:

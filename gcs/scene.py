@@ -50,7 +50,7 @@ class VehicleModel:
         self._angles = [0.0] * 4
         self._trail = self._ref = self._mission = None
         self._mission_key = None
-        self._marks = (False, False)  # telemetry lost, unverified
+        self._marks = (False, "")  # (telemetry lost, what MAVLink says): the label as last drawn
         self._visible = True
 
     def show(self, visible: bool) -> None:
@@ -61,12 +61,14 @@ class VehicleModel:
     def place(self, offset_nwu) -> None:
         self.origin.position = tuple(float(c) for c in offset_nwu)
 
-    def marks(self, lost: bool, unverified: bool) -> None:
-        """The label says when its telemetry stopped, and when it is heard on zenoh only (not on MAVLink)."""
-        if (lost, unverified) != self._marks:
-            self._marks = (lost, unverified)
-            self.label.text = (f"vehicle {self.sysid}" + (" (telemetry lost)" if lost else "")
-                               + (" (unverified: heard on zenoh only)" if unverified and not lost else ""))
+    def marks(self, lost: bool, mavlink: str) -> None:
+        """The label says when its telemetry stopped, and what MAVLink says of it (gcs.app.mavlink_state, or
+        "unchecked": a vehicle never shown has no link, so nothing yet vouches that zenoh speaks for it)."""
+        if (lost, mavlink) != self._marks:
+            self._marks = (lost, mavlink)
+            note = {"unverified": " (unverified: heard on zenoh only)",
+                    "unchecked": " (not checked on MAVLink yet: select it)"}.get(mavlink, "")
+            self.label.text = f"vehicle {self.sysid}" + (" (telemetry lost)" if lost else note)
 
     def pose(self, state: dict, rotors_radps, dt: float) -> None:
         self.body.position = tuple(state["pos"])
