@@ -188,6 +188,16 @@ def setup_signing(c, key: bytes, timestamp: int = 1) -> None:
     c.mav.setup_signing_send(c.target_system, 1, list(key), timestamp)
 
 
+def test_a_first_key_says_what_a_lowered_mav_sign_cfg_leaves_open(tmp_path):
+    """Before a key exists anyone may lower MAV_SIGN_CFG; the key's arrival then says what that leaves open."""
+    v = InProcessVehicle(signing_key=tmp_path / "signing.key")
+    onboard = v.client("onboard")
+    onboard.set_param("MAV_SIGN_CFG", 0, int32=True)
+    setup_signing(onboard, KEY)
+    said = onboard.text(lambda t: "signing on" in t)
+    assert said == "MAVLink signing on, but MAV_SIGN_CFG 0: unsigned frames are still obeyed on every link"
+
+
 def test_a_first_key_is_taken_on_the_onboard_link_only_and_persisted(tmp_path):
     path = tmp_path / "signing.key"
     v = InProcessVehicle(signing_key=path)

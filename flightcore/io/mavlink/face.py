@@ -199,7 +199,7 @@ class MavlinkFace:
 
     def _setup_signing(self, link, msg) -> None:
         accepted, text = self.signing.setup(link, msg, self.commander.armed)
-        self.statustext(text, Severity.NOTICE if accepted else Severity.WARNING)
+        self.statustext(text, Severity.WARNING if not accepted or "still obeyed" in text else Severity.NOTICE)
 
     def _sign_cfg(self) -> int:
         """MAV_SIGN_CFG (docs/mavlink.md, "Signing"), or its default where the store does not declare it."""

@@ -142,4 +142,8 @@ class Signing:
             self._configure(each, link_id)
         if blank:
             return True, "MAVLink signing off"
-        return True, f"MAVLink signing on (MAV_SIGN_CFG {self.mode()})"
+        mode = self.mode()
+        if mode < 2:  # set before the key, perhaps by anyone: say what it leaves open
+            return True, (f"MAVLink signing on, but MAV_SIGN_CFG {mode}: unsigned frames are still obeyed "
+                          + ("on the onboard link" if mode == 1 else "on every link"))
+        return True, f"MAVLink signing on (MAV_SIGN_CFG {mode})"
