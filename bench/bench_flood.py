@@ -14,6 +14,8 @@ vehicle's processes on the first):
                          link and half to the onboard link
     param_request_list   3 000 PARAM_REQUEST_LIST/s to the GCS link
     param_set            2 000 valid PARAM_SET/s to the GCS link (MPC_XY_CRUISE, two values in turn)
+    packed               100 datagrams/s of 8000 bytes (PX4's receive buffer), each packed with ≈ 230 such
+                         PARAM_SETs (≈ 23 000 frames/s), to the GCS link
 
 The vehicle is watched from a pymavlink client on the API link (never flooded): the real-time factor is its
 ATTITUDE.time_boot_ms (simulated time) against the client's wall clock over the flood; the hover error is the
@@ -54,7 +56,7 @@ from flightproto.ports import api_port, gcs_port, onboard_port, port_free, sysid
 
 BEFORE_COMMIT = "06dddae"  # the last commit before issue 11
 HOVER_M = 2.0
-FLOODS = (("none", 0), ("fuzz", 20000), ("param_request_list", 3000), ("param_set", 2000))
+FLOODS = (("none", 0), ("fuzz", 20000), ("param_request_list", 3000), ("param_set", 2000), ("packed", 100))
 PARAM_VALUE_ID = M.MAVLINK_MSG_ID_PARAM_VALUE
 STATUS = re.compile(r"core: t = .*?\(([\d.]+)× real time\)(?:.*?link (\d+) µs/tick)?.*?overruns (\d+)")
 
@@ -84,6 +86,17 @@ def flood_frames(kind: str, instance: int) -> tuple[list[bytes], list[tuple[str,
             mav.seq = i
             frames.append(mav.param_set_encode(target, 1, b"MPC_XY_CRUISE", 5.0 + 0.5 * (i % 2),
                                                M.MAV_PARAM_TYPE_REAL32).pack(mav))
+        return frames, [gcs]
+    if kind == "packed":
+        one = mav.param_set_encode(target, 1, b"MPC_XY_CRUISE", 5.0, M.MAV_PARAM_TYPE_REAL32).pack(mav)
+        frames = []
+        for d in range(8):
+            datagram = b""
+            for i in range(8000 // len(one)):
+                mav.seq = (d * 256 + i) % 256
+                datagram += mav.param_set_encode(target, 1, b"MPC_XY_CRUISE", 5.0 + 0.5 * (i % 2),
+                                                 M.MAV_PARAM_TYPE_REAL32).pack(mav)
+            frames.append(datagram)
         return frames, [gcs]
     raise ValueError(kind)
 
