@@ -144,8 +144,14 @@ def test_mavproxy_connects_fetches_parameters_sets_modes_and_arms(spawn, tmp_pat
         while not math.isclose(observer.param("MIS_TAKEOFF_ALT"), 3.5, rel_tol=1e-6):
             assert time.monotonic() < deadline, proxy.text()
             time.sleep(0.2)
-        m, _, _ = proxy.expect(r"MIS_TAKEOFF_ALT\s+(\S+)", proxy.send("param show MIS_TAKEOFF_ALT"))
-        assert float(m[1]) == 3.5
+        # MAVProxy's own cache follows the PARAM_VALUE that answered its set (its main loop may still be reading
+        # the ones before it when the observer already sees the new value: ask again until it shows, within 5 s).
+        while True:
+            m, _, _ = proxy.expect(r"MIS_TAKEOFF_ALT\s+(\S+)", proxy.send("param show MIS_TAKEOFF_ALT"))
+            if float(m[1]) == 3.5:
+                break
+            assert time.monotonic() < deadline + 5, proxy.text()
+            time.sleep(0.2)
 
         # Modes by DO_SET_MODE (main, sub), as MAVSDK sends them too; MAVProxy reports each from the HEARTBEAT.
         for main, sub, name in ((3, 0, "POSCTL"), (4, 3, "LOITER")):
