@@ -79,13 +79,14 @@ class Vehicle:
 
 
 @pytest.fixture
-def vehicle(spawn, tmp_path):
+def up_vehicle(spawn, tmp_path):
     v = Vehicle(spawn, tmp_path)
     yield v
     v.close()
 
 
-def test_api_link_a_mavutil_client_flies_take_off_land_and_disarm(vehicle):
+def test_api_link_a_mavutil_client_flies_take_off_land_and_disarm(up_vehicle):
+    vehicle = up_vehicle
     mav, hb = vehicle.mav, vehicle.heartbeat
     assert (hb.type, hb.autopilot) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4)
     assert mav.target_system == 1 + vehicle.instance and not mav.motors_armed()
@@ -187,11 +188,11 @@ def test_a_core_without_mavlink_still_flies_its_failsafes(spawn, tmp_path):
     assert "MAVLink on udp" not in core.text()
 
 
-def test_the_take_off_and_land_example_flies(spawn, tmp_path):
-    v = Vehicle(spawn, tmp_path)
-    v.mav.close()  # the example opens its own connection on the same port
+def test_the_take_off_and_land_example_flies(vehicle):
+    """Under the users' plugin's own `vehicle` fixture (flightstack.testing), as a user's CI would run it."""
+    vehicle.close()  # the example opens its own connection on the same port
     script = Path(__file__).resolve().parents[2] / "examples" / "takeoff_and_land.py"
-    proc = subprocess.run([sys.executable, str(script), "--instance", str(v.instance), "--altitude", "2"],
+    proc = subprocess.run([sys.executable, str(script), "--instance", str(vehicle.instance), "--altitude", "2"],
                           capture_output=True, text=True, timeout=90)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "MAV_RESULT_ACCEPTED" in proc.stdout and "landed and disarmed" in proc.stdout, proc.stdout
