@@ -53,12 +53,12 @@ def free_instance() -> int:
 
 def free_instances(n: int) -> int:
     """The first of n consecutive instances, all reserved for this test (a fleet)."""
-    if not 1 <= n <= len(FLEET_INSTANCES) - 1:
-        raise ValueError(f"a fleet of {n} vehicles: 1 … {len(FLEET_INSTANCES) - 1} fit the fleets' instances "
+    if not 1 <= n <= len(FLEET_INSTANCES):
+        raise ValueError(f"a fleet of {n} vehicles: 1 … {len(FLEET_INSTANCES)} fit the fleets' instances "
                          f"{FLEET_INSTANCES.start} … {FLEET_INSTANCES.stop - 1} (each vehicle takes its own ports)")
     LOCK_DIR.mkdir(exist_ok=True)
     for _ in range(200):
-        first = random.randrange(FLEET_INSTANCES.start, FLEET_INSTANCES.stop - n)
+        first = random.randrange(FLEET_INSTANCES.start, FLEET_INSTANCES.stop - n + 1)
         got = []
         for inst in range(first, first + n):
             f = _try_reserve(inst)

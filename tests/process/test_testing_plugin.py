@@ -76,9 +76,9 @@ def test_a_fleet_from_the_factory(user_run):
     assert not left, left
 
 
-@pytest.mark.parametrize("n", [0, 100, 1000])
+@pytest.mark.parametrize("n", [0, 101, 1000])
 def test_a_fleet_larger_than_the_ports_allow_is_refused_with_a_reason(n):
     from flightstack.testing.instances import free_instances
 
-    with pytest.raises(ValueError, match=rf"a fleet of {n} vehicles: 1 … 99 fit the fleets' instances 150 … 249"):
+    with pytest.raises(ValueError, match=rf"a fleet of {n} vehicles: 1 … 100 fit the fleets' instances 150 … 249"):
         free_instances(n)
