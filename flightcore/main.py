@@ -57,6 +57,9 @@ def add_parser(sub) -> None:
     c.add_argument("--busy-poll", action="store_true", help="spin on the socket instead of sleeping (a CPU each)")
     add_zenoh_options(c)
     c.add_argument("--no-telemetry", action="store_true", help="publish no zenoh telemetry")
+    from flightproto.ros2_keys import distro_arg
+    c.add_argument("--ros2", type=distro_arg, default=None, metavar="DISTRO",
+                   help="also publish ROS 2 messages as rmw_zenoh does, for humble or jazzy (docs/ros2.md)")
     c.add_argument("--home", default=None, help="LAT,LON,ALT of the local frame's origin: the simulator's --home")
     c.add_argument("--sim-host", default="127.0.0.1", help="the simulator's address")
     c.add_argument("--mavlink-host", default="127.0.0.1", help="address the MAVLink links bind to (0.0.0.0: any)")
@@ -191,6 +194,9 @@ def _run(args) -> int:
     telemetry = None
     if session is not None:
         telemetry = loop.telemetry = start_telemetry(args, session, loop, face, home)
+        if args.ros2:  # ROS 2 messages beside the telemetry, on its session (flightcore/io/ros2.py)
+            from flightcore.io.ros2 import with_ros2
+            telemetry = loop.telemetry = with_ros2(telemetry, args.ros2, session, sysid(args.instance), home)
     link.on_idle = SimLossBeacon(link, core, face, telemetry)
     on_stop += [loop.stop, link.interrupt]
     gc.freeze()  # start-up objects out of the collector's way: old-generation passes pause ≈ 1 ms
