@@ -14,6 +14,8 @@ COPY groundtools ./groundtools
 COPY flightstack ./flightstack
 COPY gcs ./gcs
 RUN pip install . && rm -rf /src
+# The HEALTHCHECK below: healthy only once the vehicle's own HEARTBEAT is heard (stdlib + pymavlink).
+COPY docker/healthcheck.py /opt/flightstack/healthcheck.py
 
 # Run as a user of its own; parameters and logs live in its home (a volume in compose).
 # The data directory exists and is the user's before the volume is mounted on it (Docker copies the
@@ -23,5 +25,13 @@ USER flight
 WORKDIR /home/flight
 ENV XDG_DATA_HOME=/home/flight/data
 
+# Instance I (sysid 1 + I) is $PX4_INSTANCE for the vehicle and the check alike (docker run -e PX4_INSTANCE=…).
+# A container running only a sitl or a gcs (compose's) has no vehicle link of its own and is reported unhealthy;
+# the check is for the containers that run a core (`up`, or compose's core services).
+HEALTHCHECK --interval=10s --timeout=5s --start-period=30s --retries=3 \
+    CMD ["python", "/opt/flightstack/healthcheck.py", "--within", "3"]
+
+# `docker run --rm -it --network host IMAGE`: the simulator, the flight core and the ground station on PX4's
+# ports (docker/README.md, "One line"); compose's services give their own command.
 ENTRYPOINT ["flightstack"]
-CMD ["--help"]
+CMD ["up"]

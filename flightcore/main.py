@@ -33,12 +33,13 @@ from flightproto.process import (
     pin_cpu,
     stop_requested,
 )
+from flightproto.px4_env import apply_px4_env
 
 
 def add_parser(sub) -> None:
     c = sub.add_parser("core", help="the flight core: the 1 kHz tick, connected to the simulator",
                        description="Run the flight core against a simulator on TCP 4560 + instance.")
-    c.add_argument("--instance", type=int, default=0)
+    c.add_argument("--instance", type=int, default=None, help="instance I (default $PX4_INSTANCE, else 0)")
     c.add_argument("--controller", default="ntsmc", help=f"one of {', '.join(CONTROLLER_NAMES)}")
     c.add_argument("--config", default="realistic", help="gain set, and whether thrust can reverse (paper)")
     c.add_argument("--hover", type=float, default=None, metavar="ALT", help="arm, take off and hold ALT metres")
@@ -60,7 +61,8 @@ def add_parser(sub) -> None:
     from flightproto.ros2_keys import distro_arg
     c.add_argument("--ros2", type=distro_arg, default=None, metavar="DISTRO",
                    help="also publish ROS 2 messages as rmw_zenoh does, for humble or jazzy (docs/ros2.md)")
-    c.add_argument("--home", default=None, help="LAT,LON,ALT of the local frame's origin: the simulator's --home")
+    c.add_argument("--home", default=None, help="LAT,LON,ALT of the local frame's origin: the simulator's --home "
+                   "(default $PX4_HOME_LAT, $PX4_HOME_LON, $PX4_HOME_ALT, else PX4's)")
     c.add_argument("--sim-host", default="127.0.0.1", help="the simulator's address")
     c.add_argument("--mavlink-host", default="127.0.0.1", help="address the MAVLink links bind to (0.0.0.0: any)")
     c.add_argument("--mavlink-remote", default="127.0.0.1",
@@ -129,7 +131,7 @@ def _run(args) -> int:
     # From here on a stop signal ends the loop at a tick's boundary (before, its default action ends the process).
     on_stop: list = []
     install_stop_handlers(lambda name: [stop() for stop in on_stop], EXIT_DEADLINE_S, "core")
-    err = check_args(args)
+    err = apply_px4_env(args, os.environ, home=True, instance=True) or check_args(args)
     home = None
     if err is None:
         home, err = parse_home(args.home)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 from flightproto.ports import MAX_INSTANCE, instance_error, mavlink_links, port_free, sim_port, sysid, vehicle_ports
 from flightproto.process import die_with_parent
+from flightproto.px4_env import apply_px4_env
 
 PLACEMENTS = ("auto", "same", "split", "split-spin", "none")
 STOP_BUDGET_S = 1.8  # a whole stop: the children's own deadlines are shorter; what is left then is killed
@@ -40,8 +41,12 @@ class Child:
 def add_parser(sub) -> None:
     p = sub.add_parser("up", help="start the simulator and the flight core together (the main job)",
                        description="Start sitl and core as child processes in lockstep; Ctrl-C stops both.")
-    p.add_argument("--speed", type=float, default=1.0, help="0 = as fast as possible, 1 = real time")
-    p.add_argument("--instance", type=int, default=0, help="instance I (sysid 1 + I); a fleet's first")
+    p.add_argument("--speed", type=float, default=None,
+                   help="0 = as fast as possible, 1 = real time (default $PX4_SIM_SPEED_FACTOR, else 1)")
+    p.add_argument("--instance", type=int, default=None,
+                   help="instance I (sysid 1 + I); a fleet's first (default $PX4_INSTANCE, else 0)")
+    p.add_argument("--home", default=None, metavar="LAT,LON,ALT",
+                   help="the (first) vehicle's home (default $PX4_HOME_LAT, $PX4_HOME_LON, $PX4_HOME_ALT, else PX4's)")
     p.add_argument("--vehicles", type=int, default=1, metavar="N",
                    help="a fleet: N simulators and N cores, instances I … I + N − 1, homes 5 m apart eastwards")
     p.add_argument("--hover", type=float, default=None, metavar="ALT", help="arm, take off and hold ALT metres")
@@ -59,6 +64,10 @@ def add_parser(sub) -> None:
     p.add_argument("--params", default=None, help="the core's parameter file (default: one per instance)")
     p.add_argument("--log-dir", default=None, help="where the core writes each run's GCS-link .tlog")
     p.add_argument("--tlog-max-mb", type=float, default=512.0, metavar="MB", help="each core's .tlog cap (MiB)")
+    p.add_argument("--mavlink-host", default="127.0.0.1",
+                   help="address each core's MAVLink links bind to (0.0.0.0: any; a container with -p)")
+    p.add_argument("--mavlink-remote", default="127.0.0.1",
+                   help="where each core's GCS and API links send first (host.docker.internal from a container)")
     p.add_argument("--gcs-host", default="127.0.0.1", help="address the ground station's page binds to")
     p.add_argument("--gcs-port", type=int, default=8080, help="the ground station's TCP port")
     p.add_argument("--no-gcs", action="store_true", help="start no ground station (the vehicle still publishes)")
@@ -93,29 +102,38 @@ def fleet(args) -> list[int]:
     return list(range(args.instance, args.instance + args.vehicles))
 
 
-def home_of(k: int) -> str:
-    """Vehicle k of a fleet: PX4's default home moved k × HOME_SPACING_M east (LAT,LON,ALT)."""
+def home_of(k: int, home=None) -> str:
+    """Vehicle k of a fleet: the first one's home (`home`, a flightmath.geo.Home; default PX4's) moved
+    k × HOME_SPACING_M east (LAT,LON,ALT)."""
     from flightmath.geo import DEFAULT_HOME, ned_to_geodetic
 
-    lat, lon, alt = ned_to_geodetic(DEFAULT_HOME, 0.0, k * HOME_SPACING_M, 0.0)
+    lat, lon, alt = ned_to_geodetic(home or DEFAULT_HOME, 0.0, k * HOME_SPACING_M, 0.0)
     return f"{lat:.8f},{lon:.8f},{alt:.3f}"
+
+
+def base_home(args):
+    """The first vehicle's home: --home (or PX4_HOME_*, once apply_px4_env has run), else PX4's default."""
+    from flightproto.process import parse_home
+
+    return parse_home(args.home)[0]
 
 
 def build_children(args) -> list[Child]:
     py = [sys.executable, "-m", "flightstack.cli"]
     placement = resolve_placement(args.placement, args.speed, args.vehicles)
     zenoh = zenoh_args(args)
+    home = base_home(args)
     children = []
     for k, instance in enumerate(fleet(args)):
         sim_cpu, core_cpu = _cpus(placement)
         sitl = py + ["sitl", "--instance", str(instance), "--speed", str(args.speed), "--config", args.config,
-                     "--disturbance", args.disturbance, "--seed", str(args.seed + k), "--home", home_of(k)]
+                     "--disturbance", args.disturbance, "--seed", str(args.seed + k), "--home", home_of(k, home)]
         if args.duration is not None:
             sitl += ["--duration", str(args.duration)]
         if args.log:
             sitl += ["--log", _per_vehicle(args.log, k, args.vehicles)]
         core = py + ["core", "--instance", str(instance), "--controller", args.controller, "--config", args.config,
-                     "--home", home_of(k)]
+                     "--home", home_of(k, home)]
         if args.hover is not None:
             core += ["--hover", str(args.hover)]
         if args.stats:
@@ -124,7 +142,8 @@ def build_children(args) -> list[Child]:
             core += ["--params", _per_vehicle(str(args.params), k, args.vehicles)]
         if args.log_dir:
             core += ["--log-dir", _per_vehicle(str(args.log_dir), k, args.vehicles)]
-        core += ["--tlog-max-mb", str(args.tlog_max_mb)]
+        core += ["--tlog-max-mb", str(args.tlog_max_mb), "--mavlink-host", args.mavlink_host,
+                 "--mavlink-remote", args.mavlink_remote]
         if args.no_telemetry:
             core.append("--no-telemetry")
         if sim_cpu is not None:
@@ -234,7 +253,11 @@ def check_up_args(args) -> str | None:
 
     import flightcore.main
     import sitl.main
+    from flightproto.process import parse_home
 
+    err = apply_px4_env(args, os.environ, speed=True, home=True, instance=True) or parse_home(args.home)[1]
+    if err:
+        return err
     if instance_error(args.instance):
         return instance_error(args.instance)
     if not 1 <= args.vehicles <= MAX_INSTANCE + 1 - args.instance:
@@ -291,11 +314,12 @@ def run_up(args) -> int:
     placement = resolve_placement(args.placement, args.speed, args.vehicles)
     sim_cpu, core_cpu = _cpus(placement)
     by_name = {c.name: c for c in children}
+    home = base_home(args)
     for k, instance in enumerate(fleet(args)):
         suffix = "" if args.vehicles == 1 else f"-{instance}"
         sim, core = by_name[f"sitl{suffix}"], by_name[f"core{suffix}"]
         launcher.say(f"sitl{suffix}  pid {sim.proc.pid}: simulator instance {instance} on tcp 127.0.0.1:"
-                     f"{sim_port(instance)}, speed {args.speed:g}, config {args.config}, home {home_of(k)}"
+                     f"{sim_port(instance)}, speed {args.speed:g}, config {args.config}, home {home_of(k, home)}"
                      + (f", cpu {sim_cpu}" if sim_cpu is not None else ""))
         gcs_link, api_link, _ = mavlink_links(instance)
         launcher.say(f"core{suffix}  pid {core.proc.pid}: flight core sysid {sysid(instance)}, controller "

@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import gc
 import math
+import os
+import sys
 from pathlib import Path
 
-from flightproto.ports import instance_error
+from flightproto.ports import instance_error, sim_port
 from flightproto.process import (
     EXIT_DEADLINE_S,
     Stop,
@@ -28,6 +30,7 @@ from flightproto.process import (
     pin_cpu,
     stop_requested,
 )
+from flightproto.px4_env import apply_px4_env
 from sitl.model.config import CONFIG_NAMES
 from sitl.model.disturbances import NAMED_PROFILES
 
@@ -35,12 +38,16 @@ from sitl.model.disturbances import NAMED_PROFILES
 def add_parser(sub) -> None:
     s = sub.add_parser("sitl", help="the simulated quadrotor, serving the lockstep link on TCP 4560 + instance",
                        description="Run the simulator: one 1 ms tick per answer from the flight core.")
-    s.add_argument("--instance", type=int, default=0, help="instance I: TCP port 4560 + I, sysid 1 + I")
-    s.add_argument("--speed", type=float, default=1.0, help="0 = as fast as possible, 1 = real time, N = N× real time")
+    s.add_argument("--instance", type=int, default=None,
+                   help="instance I: TCP port 4560 + I, sysid 1 + I (default $PX4_INSTANCE, else 0)")
+    s.add_argument("--speed", type=float, default=None,
+                   help="0 = as fast as possible, 1 = real time, N = N× real time "
+                   "(default $PX4_SIM_SPEED_FACTOR, else 1)")
     s.add_argument("--config", default="realistic", help=f"one of {', '.join(CONFIG_NAMES)}")
     s.add_argument("--disturbance", default="none", help=f"one of {', '.join(NAMED_PROFILES)}")
     s.add_argument("--seed", type=int, default=0, help="seed of sensor noise and gusts")
-    s.add_argument("--home", default=None, help="LAT,LON,ALT of the home point (default PX4's: Zürich)")
+    s.add_argument("--home", default=None, help="LAT,LON,ALT of the home point (default $PX4_HOME_LAT, $PX4_HOME_LON, "
+                   "$PX4_HOME_ALT, else PX4's: Zürich)")
     s.add_argument("--log", type=Path, default=None, help="write the ground-truth state log here")
     s.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
     s.add_argument("--stall-timeout", type=float, default=1.0, help="report a stall after this many seconds")
@@ -73,7 +80,7 @@ def run(args) -> int:
     # at the next tick's boundary, nothing half stepped or half logged.
     running = {}
     install_stop_handlers(lambda name: running["server"].stop() if running else None, EXIT_DEADLINE_S, "sitl")
-    err = check_args(args)
+    err = apply_px4_env(args, os.environ, speed=True, home=True, instance=True) or check_args(args)
     home = None
     if err is None:
         home, err = parse_home(args.home)
@@ -92,6 +99,8 @@ def run(args) -> int:
         server.listen()
     except OSError as e:
         return fail("sitl", str(e))
+    print(f"sitl[{args.instance}]: listening on tcp {args.host}:{sim_port(args.instance)}, speed {args.speed:g}, "
+          f"home {home.lat_deg:.7f},{home.lon_deg:.7f},{home.alt_m:.2f}", file=sys.stderr, flush=True)
     gc.freeze()  # start-up objects out of the collector's way: old-generation passes pause ≈ 1 ms
     try:
         return server.run()  # closes the server on the way out, however it leaves

@@ -4,9 +4,11 @@ logged in as the user the router's rules expect), and every flightstack command 
 arguments. What the router's authentication and rules do is tests/process/test_zenoh_auth.py."""
 
 import json
+import os
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -128,3 +130,56 @@ def test_the_dockerfile_installs_every_package_as_a_non_root_user():
     user = re.findall(r"^USER (\S+)", text, re.M)
     assert user and user[-1] != "root"
     assert re.search(r'^ENTRYPOINT \["flightstack"\]', text, re.M)
+
+
+def dockerfile_instructions() -> dict[str, list[str]]:
+    """{INSTRUCTION: [its arguments, one entry per occurrence]}, continuation lines joined, comments dropped."""
+    out: dict[str, list[str]] = {}
+    text = re.sub(r"\\\n\s*", " ", (DOCKER / "Dockerfile").read_text())
+    for line in text.splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            word, _, rest = line.strip().partition(" ")
+            out.setdefault(word.upper(), []).append(rest.strip())
+    return out
+
+
+def healthcheck_command() -> list[str]:
+    """The HEALTHCHECK's exec-form command, the script's path in the image replaced by its source here."""
+    (check,) = dockerfile_instructions()["HEALTHCHECK"]
+    options, _, command = check.partition("CMD ")
+    assert re.fullmatch(r"(--(interval|timeout|start-period|retries)=\w+ ?)+", options.strip()), options
+    argv = json.loads(command)  # the exec form: no shell needed in the image
+    copies = {dst: src for src, dst in (c.split() for c in dockerfile_instructions()["COPY"] if len(c.split()) == 2)}
+    script = next(a for a in argv if a.endswith(".py"))
+    assert script in copies, f"the HEALTHCHECK runs {script}, which no COPY puts there"
+    assert (DOCKER.parent / copies[script]).is_file()
+    return [sys.executable if a == "python" else str(DOCKER.parent / copies[script]) if a == script else a
+            for a in argv]
+
+
+def test_the_images_entrypoint_and_command_are_a_real_flightstack_command():
+    found = dockerfile_instructions()
+    entrypoint, cmd = json.loads(found["ENTRYPOINT"][-1]), json.loads(found["CMD"][-1])
+    assert entrypoint == ["flightstack"]
+    args = build_parser().parse_args(cmd)  # `docker run IMAGE` with no command: `flightstack up`
+    assert cmd == ["up"] and args.handler.__module__ == "flightstack.launcher"
+    assert "flightstack = \"flightstack.cli:main\"" in (DOCKER.parent / "pyproject.toml").read_text()
+    assert not re.search(r"\b(gcc|g\+\+|build-essential|apt-get)\b", (DOCKER / "Dockerfile").read_text())
+
+
+def test_the_healthcheck_fails_quickly_where_no_vehicle_answers():
+    from sim_instances import free_instance
+
+    instance = free_instance()
+    start = time.monotonic()
+    r = subprocess.run(healthcheck_command() + ["--within", "1"], capture_output=True, text=True, timeout=30,
+                       env={**os.environ, "PX4_INSTANCE": str(instance)})
+    took = time.monotonic() - start
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert f"no HEARTBEAT from sysid {sysid(instance)}" in r.stderr and took < 5, (took, r.stderr)
+
+
+def test_the_healthcheck_refuses_a_bad_instance():
+    r = subprocess.run(healthcheck_command(), capture_output=True, text=True, timeout=30,
+                       env={**os.environ, "PX4_INSTANCE": "abc"})
+    assert r.returncode == 2 and "PX4_INSTANCE='abc'" in r.stderr, r.stderr
