@@ -8,7 +8,9 @@ import threading
 import time
 
 import pytest
+from netutil import free_tcp_port
 from rosbags.typesys import Stores, get_typestore
+from sim_instances import free_instance
 
 from flightcore.control.controllers.presets import GAIN_SETS
 from flightcore.io.ros2 import Ros2Publisher
@@ -19,7 +21,6 @@ from flightmath.geo import DEFAULT_HOME, ned_to_geodetic
 from flightmath.state import MeasuredState
 from flightproto import ros2_keys as keys
 from flightproto.zenoh_session import close_session, open_session
-from tests.netutil import free_tcp_port
 
 # Flying at (1, 2, 3) m NWU, nose west (ψ = 90° in NWU), moving north at 0.5 m/s, rates (0.1, 0.2, 0.3) rad/s.
 STATE = MeasuredState(1.0, 2.0, 3.0, 0.5, 0.0, 0.0, 0.0, 0.0, math.pi / 2, 0.1, 0.2, 0.3)
@@ -159,3 +160,42 @@ def test_the_loop_side_only_queues_at_its_rates(sessions):
     assert wall < 0.2, f"1000 ticks took {wall * 1e3:.1f} ms"  # ≈ 1 µs a tick, unloaded
     assert [item[1] for item in queued if item[0] == "clock"] == [r.t_us for r in records[::10]]
     assert 1 <= len([item for item in queued if item[0] == "records"]) <= 2 + int(wall / 0.02)
+
+
+def test_a_core_with_ros2_publishes_odometry_and_sim_time_and_a_bad_distro_is_refused(spawn, tmp_path):
+    """The real processes: `sitl` and `core --ros2 jazzy`; a ROS-side session on the core's own endpoint sees the
+    node, the vehicle on the ground in ENU and /clock advancing with the simulator. `--ros2 rolling`: exit 2."""
+    bad = spawn(["core", "--ros2", "rolling", "--no-mavlink"])
+    assert bad.wait(5.0) == 2 and "--ros2 must be one of humble, jazzy" in bad.text()
+    n = free_instance()
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    spawn(["sitl", "--instance", n, "--speed", "1"])
+    core = spawn(["core", "--instance", n, "--ros2", "jazzy", "--no-mavlink", "--zenoh-listen", endpoint,
+                  "--params", tmp_path / "params.json", "--log-dir", tmp_path / "logs"])
+    sysid = n + 1
+    ns = keys.vehicle_namespace(sysid)
+    odom_key = keys.topic_key("jazzy", 0, f"{ns}/odom", "nav_msgs/msg/Odometry")
+    clock_key = keys.topic_key("jazzy", 0, "/clock", "rosgraph_msgs/msg/Clock")
+    got: dict[str, list] = {odom_key: [], clock_key: []}
+    ros = open_session(connect=[endpoint], default=False)
+    try:
+        subs = [ros.declare_subscriber(k, lambda s, k=k: got[k].append(s.payload.to_bytes())) for k in got]
+        core.wait_line(r"^core: ROS 2 \(jazzy, rmw_zenoh\) as node")
+        deadline = time.monotonic() + 4.0
+        while time.monotonic() < deadline and (len(got[odom_key]) < 3 or len(got[clock_key]) < 20):
+            time.sleep(0.05)
+        ts = get_typestore(Stores.ROS2_JAZZY)
+        odoms = [ts.deserialize_cdr(p, "nav_msgs/msg/Odometry") for p in list(got[odom_key])]
+        clocks = [ts.deserialize_cdr(p, "rosgraph_msgs/msg/Clock").clock for p in list(got[clock_key])]
+        assert len(odoms) >= 3 and len(clocks) >= 20, core.text()
+        ns_clock = [c.sec * 1_000_000_000 + c.nanosec for c in clocks]
+        assert ns_clock == sorted(ns_clock) and ns_clock[-1] - ns_clock[0] >= 100_000_000  # ≥ 0.1 s of sim time
+        assert odoms[-1].pose.pose.position.z == pytest.approx(0.0, abs=0.05)  # on the ground, disarmed
+        tokens = {str(r.ok.key_expr) for r in ros.liveliness().get("@ros2_lv/0/**", timeout=2.0) if r.ok}
+        assert any(t.endswith(f"/NN/%/%uav{sysid}/flightcore") for t in tokens), tokens
+        for sub in subs:
+            sub.undeclare()
+    finally:
+        close_session(ros)
+    core.signal(2)
+    assert core.wait(3.0) == 0
