@@ -25,6 +25,8 @@ services:
       context: ..
       dockerfile: docker/Dockerfile
     command: ["sitl", "--instance", "0", "--speed", "1", "--host", "0.0.0.0"]
+    healthcheck:
+      disable: true  # the image's check listens for a vehicle's HEARTBEAT: the core's, checked there
 
   core:
     <<: *flightstack
@@ -46,6 +48,8 @@ services:
   gcs:
     <<: *flightstack
     depends_on: [zenoh, core]
+    healthcheck:
+      disable: true  # no vehicle link of its own: the cores are checked
     command: ["gcs", "--host", "0.0.0.0", "--port", "8080", "--select", "1",
               "--mavlink-host", "core", "--mavlink-host", "2=core-1",
               "--zenoh-mode", "client", "--zenoh-connect", "tcp/zenoh:7447"]
@@ -61,6 +65,8 @@ services:
     profiles: [fleet]
     command: ["sitl", "--instance", "1", "--speed", "1", "--host", "0.0.0.0",
               "--home", "47.397742,8.545660,488"]
+    healthcheck:
+      disable: true
 
   core-1:
     <<: *flightstack
@@ -71,6 +77,7 @@ services:
               "--zenoh-mode", "client", "--zenoh-connect", "tcp/zenoh:7447"]
     environment:
       FLIGHTSTACK_ZENOH_CONFIG: /run/secrets/zenoh-vehicle-2  # sysid 2: publishes flightstack/2/**
+      PX4_INSTANCE: "1"  # the image's healthcheck asks instance 1's onboard link (--instance wins for the core)
     secrets: [zenoh-vehicle-2]
     extra_hosts:
       - "host.docker.internal:host-gateway"

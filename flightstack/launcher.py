@@ -72,6 +72,10 @@ def add_parser(sub) -> None:
     p.add_argument("--gcs-port", type=int, default=8080, help="the ground station's TCP port")
     p.add_argument("--no-gcs", action="store_true", help="start no ground station (the vehicle still publishes)")
     p.add_argument("--no-telemetry", action="store_true", help="the core publishes no zenoh telemetry")
+    from flightproto.ros2_keys import distro_arg
+
+    p.add_argument("--ros2", type=distro_arg, default=None, metavar="DISTRO",
+                   help="each core also publishes ROS 2 messages for rmw_zenoh: humble or jazzy (docs/ros2.md)")
     from flightproto.process import add_zenoh_options
 
     add_zenoh_options(p)
@@ -146,6 +150,8 @@ def build_children(args) -> list[Child]:
                  "--mavlink-remote", args.mavlink_remote]
         if args.no_telemetry:
             core.append("--no-telemetry")
+        if args.ros2:
+            core += ["--ros2", args.ros2]
         if sim_cpu is not None:
             sitl += ["--cpu", str(sim_cpu)]
             core += ["--cpu", str(core_cpu)]

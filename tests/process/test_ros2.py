@@ -162,15 +162,15 @@ def test_the_loop_side_only_queues_at_its_rates(sessions):
     assert 1 <= len([item for item in queued if item[0] == "records"]) <= 2 + int(wall / 0.02)
 
 
-def test_a_core_with_ros2_publishes_odometry_and_sim_time_and_a_bad_distro_is_refused(spawn, tmp_path):
-    """The real processes: `sitl` and `core --ros2 jazzy`; a ROS-side session on the core's own endpoint sees the
-    node, the vehicle on the ground in ENU and /clock advancing with the simulator. `--ros2 rolling`: exit 2."""
+def test_up_with_ros2_publishes_odometry_and_sim_time_and_a_bad_distro_is_refused(spawn, tmp_path):
+    """The real processes: `up --ros2 jazzy` (which hands it to its core); a ROS-side session on the core's own
+    endpoint sees the node, the vehicle on the ground in ENU and /clock advancing with the simulator. `--ros2
+    rolling`: exit 2."""
     bad = spawn(["core", "--ros2", "rolling", "--no-mavlink"])
     assert bad.wait(5.0) == 2 and "--ros2 must be one of humble, jazzy" in bad.text()
     n = free_instance()
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    spawn(["sitl", "--instance", n, "--speed", "1"])
-    core = spawn(["core", "--instance", n, "--ros2", "jazzy", "--no-mavlink", "--zenoh-listen", endpoint,
+    core = spawn(["up", "--no-gcs", "--instance", n, "--speed", "1", "--ros2", "jazzy", "--zenoh-listen", endpoint,
                   "--params", tmp_path / "params.json", "--log-dir", tmp_path / "logs"])
     sysid = n + 1
     ns = keys.vehicle_namespace(sysid)
