@@ -4,6 +4,10 @@ Every vehicle of a batch flies the same reference from the same start; each has 
 (mass, inertia), disturbance amplitudes and phases, and noise. The tick order is the single-run
 runner's (reference → measurement → controller → plant input → record → RK4 → ground → divergence).
 Only what the metrics need is recorded, in float32: six tracking errors, four inputs, four σ.
+
+Noise: with `noise_seeds` (one numpy seed per vehicle) each vehicle draws its own noise from its own stream,
+so a vehicle's run is the same in a batch of any size (Monte-Carlo chunks on a cluster); without, one stream
+is drawn for the whole batch, (12, N) a tick, as before.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from sitl.model.disturbances import DisturbanceProfile
 from sitl.model.dynamics import PlantConstants, ground_contact_array, make_stepper
 from sitl.model.rotors import RotorBank
 
+NOISE_BLOCK_TICKS = 250  # per-vehicle noise is drawn this many ticks at a time (the stream is the same for any block)
 ERROR_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 INPUT_CHANNELS = ("thrust", "tau_x", "tau_y", "tau_z")
 SIGMA_CHANNELS = ("z", "phi", "theta", "psi")
@@ -57,7 +62,7 @@ class BatchResult:
 
 def simulate_batch(controller: str, gains: GainSet, nominal: Airframe, truth: BatchTruth, reference,
                    initial_state: PlantState, disturbance: DisturbanceProfile, plant: PlantConfig, duration_s: float,
-                   dt: float = 1e-3, seed: int = 0) -> BatchResult:
+                   dt: float = 1e-3, seed: int = 0, noise_seeds=None) -> BatchResult:
     N = truth.size
     ctl = make_controller(controller, gains, nominal, ARRAY)
     control = ControlStep(ctl, nominal, thrust_reversible=plant.direct_wrench, wire=not plant.direct_wrench)
@@ -74,7 +79,11 @@ def simulate_batch(controller: str, gains: GainSet, nominal: Airframe, truth: Ba
     hover = np.sqrt(mass * nominal.gravity_mps2 / (4 * nominal.thrust_coeff))  # each vehicle's own hover speed
     start = hover if s.z_m[0] > 0 else np.full(N, nominal.omega_min_radps)
     rotors.speeds_radps = (start.copy(), start.copy(), start.copy(), start.copy())
-    noise_rng = np.random.default_rng([seed, 7])
+    noise_rng = np.random.default_rng([seed, 7]) if noise_seeds is None else None
+    noise_gens = None if noise_seeds is None else [np.random.default_rng(s) for s in noise_seeds]
+    if noise_gens is not None and len(noise_gens) != N:
+        raise ValueError(f"noise_seeds has {len(noise_gens)} seeds for {N} vehicles")
+    block = None
     noise = plant.noise if plant.noise is not None and not plant.noise.is_zero else None
     if noise is not None:  # StateNoise's model (white, per field group), drawn for all vehicles at once
         scale = np.array([noise.position_m] * 3 + [noise.velocity_mps] * 3 + [noise.attitude_rad] * 3
@@ -94,7 +103,14 @@ def simulate_batch(controller: str, gains: GainSet, nominal: Airframe, truth: Ba
             ref = reference.at(t)
             meas = plant_to_measured(s, ARRAY)
             if noise is not None:
-                meas = MeasuredState._make(np.asarray(meas) + scale * noise_rng.standard_normal((12, N)))
+                if noise_gens is None:
+                    z = noise_rng.standard_normal((12, N))
+                else:
+                    j = k % NOISE_BLOCK_TICKS
+                    if j == 0:  # (ticks, 12, N): vehicle i's column is its own stream, 12 values a tick
+                        block = np.stack([g.standard_normal((NOISE_BLOCK_TICKS, 12)) for g in noise_gens], axis=-1)
+                    z = block[j]
+                meas = MeasuredState._make(np.asarray(meas) + scale * z)
             out = control.batch(meas, ref, dt)
             if direct:  # the wrench as it is; the rotors only for W_G
                 thrust, tx, ty, tz = out.wrench

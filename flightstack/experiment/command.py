@@ -31,6 +31,11 @@ def add_parsers(sub) -> None:
     p.add_argument("--runs", type=int, default=100, help="Monte-Carlo runs per controller")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: results/<config>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run the Monte-Carlo runs on the Dask cluster of this "
+                   "scheduler (e.g. tcp://HOST:8786; needs the `cluster` extra); the results are the same")
+    p.add_argument("--chunk-runs", type=int, default=None, help="Monte-Carlo runs per cluster task "
+                   "(default 100)")
+    p.add_argument("--connect-timeout", type=float, default=10.0, help="seconds to wait for the scheduler")
     p.set_defaults(handler=run_experiment)
 
     r = sub.add_parser("results", help="write RESULTS.md from experiment output directories",
@@ -77,6 +82,14 @@ def check_args(args):
         raise UsageError(f"--runs must be ≥ 1, got {args.runs}")
     if args.seed < 0:
         raise UsageError(f"--seed must be ≥ 0, got {args.seed}")
+    if args.scheduler is not None and args.experiment not in ("montecarlo", "all"):
+        raise UsageError("--scheduler runs Monte-Carlo studies only: use it with `montecarlo` or `all`")
+    if args.scheduler is None and args.chunk_runs is not None:
+        raise UsageError("--chunk-runs sizes the tasks of a cluster: it needs --scheduler")
+    if args.chunk_runs is not None and args.chunk_runs < 1:
+        raise UsageError(f"--chunk-runs must be ≥ 1, got {args.chunk_runs}")
+    if not (math.isfinite(args.connect_timeout) and args.connect_timeout > 0):
+        raise UsageError(f"--connect-timeout must be a positive number of seconds, got {args.connect_timeout}")
     out = args.out if args.out is not None else Path("results") / args.config
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a directory")
@@ -89,6 +102,23 @@ def run_experiment(args) -> int:
     except UsageError as e:
         print(f"flightstack experiment: error: {e}", file=sys.stderr)
         return 2
+    client = None
+    if args.scheduler is not None:  # first: an unreachable cluster must fail before anything is written
+        from flightstack.experiment.cluster import ClusterError, connect
+
+        try:
+            client = connect(args.scheduler, args.connect_timeout)
+        except ClusterError as e:
+            print(f"flightstack experiment: error: {e}", file=sys.stderr)
+            return 2
+    try:
+        return _run(args, controllers, out, client)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run(args, controllers, out, client) -> int:
     from flightstack.experiment.driver import run_scenario
     from flightstack.experiment.montecarlo import BASE_SCENARIO
     from flightstack.experiment.scenarios import scenario
@@ -109,7 +139,19 @@ def run_experiment(args) -> int:
         from flightstack.experiment.montecarlo import run_montecarlo
 
         chosen = controllers_for(controllers, scenario(BASE_SCENARIO).controllers)
-        mc = run_montecarlo(args.config, chosen, args.duration, args.seed, args.runs, out, progress)
+        if client is None:
+            mc = run_montecarlo(args.config, chosen, args.duration, args.seed, args.runs, out, progress)
+        else:
+            from flightstack.experiment.cluster import DEFAULT_CHUNK_RUNS, run_montecarlo_cluster
+
+            try:
+                mc = run_montecarlo_cluster(client, args.config, chosen, args.duration, args.seed, args.runs, out,
+                                            args.chunk_runs or DEFAULT_CHUNK_RUNS, progress, args.scheduler)
+            except Exception as e:  # a chunk failed for good (it raised RETRIES + 1 times or killed its workers)
+                print(f"flightstack experiment: error: the Monte-Carlo study on {args.scheduler} failed, nothing "
+                      f"was written: {type(e).__name__}: {e}", file=sys.stderr)
+                return 1
+            print(f"{mc.metrics['cluster']['runs_per_s']:.1f} runs/s on {mc.metrics['cluster']['workers']} workers")
         print(mc.table)
         print(f"→ {mc.out_dir}\n")
     if args.experiment == "all":

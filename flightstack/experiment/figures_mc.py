@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -19,19 +20,20 @@ PANELS = (
 )
 
 
-def write_boxplots(path: Path, done: list[dict], metrics: dict) -> Path:
+def write_boxplots(path: Path, names, panel_values: Callable[[str, str, str, str], tuple[list, int]],
+                   metrics: dict) -> Path:
+    """`panel_values(controller, group, channel, key)` → (the values of the runs that did not diverge, the
+    number that diverged)."""
     fig = Figure(figsize=(14, 7), dpi=110)
     FigureCanvasAgg(fig)
-    names = [d["controller"] for d in done]
+    names = list(names)
     for i, (group, ch, key, label) in enumerate(PANELS):
         ax = fig.add_subplot(2, 4, i + 1)
         data, labels = [], []
-        for d in done:
-            vals = [r[group][ch][key] for r in d["runs"]
-                    if not r["diverged"] and group in r and r[group][ch][key] is not None]
+        for name in names:
+            vals, n_div = panel_values(name, group, ch, key)
             data.append(vals if vals else [float("nan")])
-            n_div = sum(r["diverged"] for r in d["runs"])
-            labels.append(d["controller"] + (f"\n({n_div} div.)" if n_div else ""))
+            labels.append(name + (f"\n({n_div} div.)" if n_div else ""))
         ax.boxplot(data, showfliers=True)
         ax.set_xticks(range(1, len(names) + 1), labels, fontsize=8)
         ax.set_title(label, fontsize=10)

@@ -5,15 +5,17 @@ Per run (seeded, the same draws for every controller, so comparisons are paired)
   axis could break the triangle inequality of the nominal Ixx = Iyy < Izz body: no rigid body has those);
 - every disturbed channel's amplitude × U(0.5, 1.5) and phase U(0, 2π).
 The controllers keep the nominal model. Each controller's batch runs vectorised (numpy over the runs)
-and the controllers run in parallel on the machine's cores.
+and the controllers run in parallel on the machine's cores; with `--scheduler` the runs go in chunks to a
+Dask cluster (flightstack.experiment.cluster).
+
+Run i is the same in any chunk: its draws are the i-th of the study's draws (one stream for the study, drawn
+whole: a few floats a run) and its sensor noise comes from its own seed, SeedSequence([seed, 7]).spawn(runs)[i].
+So a study's runs.json is bit for bit the same locally and on a cluster of any size, whatever the chunking.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import shutil
-import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -29,7 +31,6 @@ from flightstack.experiment.batch import (
     BatchTruth,
     simulate_batch,
 )
-from flightstack.experiment.driver import make_staging_dir
 from flightstack.experiment.evaluation import CUTOFF_HZ, TRANSIENT_S
 from flightstack.experiment.metrics import channel_metrics, input_metrics, sigma_metrics
 from flightstack.experiment.scenarios import scenario
@@ -64,14 +65,33 @@ def draw(seed: int, runs: int, base: DisturbanceProfile):
     return truth, DisturbanceProfile(channels), draws
 
 
+def noise_seeds(seed: int, start: int, stop: int) -> list[np.random.SeedSequence]:
+    """Runs start…stop-1's own noise seeds: the children SeedSequence([seed, 7]).spawn(runs) would give them."""
+    return [np.random.SeedSequence([seed, 7], spawn_key=(i,)) for i in range(start, stop)]
+
+
+def draw_chunk(seed: int, runs: int, base: DisturbanceProfile, start: int, stop: int):
+    """Runs start…stop-1's part of the study's draws: (BatchTruth, DisturbanceProfile)."""
+    truth, profile, _ = draw(seed, runs, base)
+    part = BatchTruth(truth.mass_factor[start:stop], truth.inertia_factor[start:stop])
+    channels = {name: replace(prof, amplitude=prof.amplitude[start:stop], phase_rad=prof.phase_rad[start:stop])
+                for name, prof in profile.channels.items()}
+    return part, DisturbanceProfile(channels)
+
+
 def _run_one(job) -> dict:
     controller, config, seed, runs, duration = job
+    return run_chunk(controller, config, seed, runs, duration, 0, runs)
+
+
+def run_chunk(controller: str, config: str, seed: int, runs: int, duration: float, start: int, stop: int) -> dict:
+    """Runs start…stop-1 of a study of `runs` runs, for one controller → their records, in order."""
     sc = scenario(BASE_SCENARIO)
-    truth, profile, _ = draw(seed, runs, sc.disturbance(seed))
+    truth, profile = draw_chunk(seed, runs, sc.disturbance(seed), start, stop)
     res = simulate_batch(controller, GAIN_SETS[config], Airframe(), truth, sc.reference, sc.initial_state, profile,
-                         plant_config(config), duration, seed=seed)
+                         plant_config(config), duration, seed=seed, noise_seeds=noise_seeds(seed, start, stop))
     per_run = []
-    for i in range(runs):
+    for i in range(stop - start):
         end = res.diverged_at[i] if res.diverged_at[i] >= 0 else len(res.t)
         t = res.t[:end]
         entry = {"diverged": bool(res.diverged_at[i] >= 0), "sim_s": float(end * 1e-3)}
@@ -87,7 +107,8 @@ def _run_one(job) -> dict:
             entry["sigma"] = {ch: sigma_metrics(t, res.sigma[:end, j, i].astype(float), None)
                               for j, ch in enumerate(SIGMA_CHANNELS)}
         per_run.append(entry)
-    return {"controller": controller, "wall_s": res.wall_s, "vehicle_steps": runs * len(res.t), "runs": per_run}
+    return {"controller": controller, "start": start, "wall_s": res.wall_s,
+            "vehicle_steps": (stop - start) * len(res.t), "runs": per_run}
 
 
 def _stats(values: list) -> dict | None:
@@ -114,8 +135,24 @@ def summarise(runs: list[dict]) -> dict:
     return out
 
 
+def study_metrics(config: str, seed: int, runs: int, duration: float) -> dict:
+    return {
+        "scenario": "montecarlo", "base_scenario": BASE_SCENARIO, "config": config, "seed": seed, "runs": runs,
+        "duration_s": duration,
+        "draws": {"mass_factor_range": MASS_RANGE, "inertia_factor_range": INERTIA_RANGE,
+                  "amplitude_factor_range": AMPLITUDE_RANGE, "phase_range_rad": [0.0, 2 * np.pi]},
+        "controllers": {},
+    }
+
+
+def study_draws(seed: int, runs: int) -> dict:
+    return draw(seed, runs, scenario(BASE_SCENARIO).disturbance(seed))[2]
+
+
 def run_montecarlo(config: str, controllers, duration_s, seed: int, runs: int, out_root: Path,
                    show_progress=None) -> MonteCarloOutcome:
+    from flightstack.experiment.mcstore import StudyStore
+
     sc = scenario(BASE_SCENARIO)
     controllers = controllers or sc.controllers
     duration = duration_s if duration_s is not None else sc.duration_s
@@ -126,45 +163,17 @@ def run_montecarlo(config: str, controllers, duration_s, seed: int, runs: int, o
             done = list(pool.map(_run_one, jobs))
     else:
         done = [_run_one(j) for j in jobs]
-    _, _, draws = draw(seed, runs, sc.disturbance(seed))
-    metrics = {
-        "scenario": "montecarlo", "base_scenario": BASE_SCENARIO, "config": config, "seed": seed, "runs": runs,
-        "duration_s": duration,
-        "draws": {"mass_factor_range": MASS_RANGE, "inertia_factor_range": INERTIA_RANGE,
-                  "amplitude_factor_range": AMPLITUDE_RANGE, "phase_range_rad": [0.0, 2 * np.pi]},
-        "controllers": {},
-    }
-    for d in done:
-        n_div = sum(r["diverged"] for r in d["runs"])
-        metrics["controllers"][d["controller"]] = {
-            "diverged": n_div, "diverged_fraction": n_div / runs, "wall_s": d["wall_s"],
-            "vehicle_steps_per_s": d["vehicle_steps"] / d["wall_s"] if d["wall_s"] > 0 else None,
-            "distribution": summarise(d["runs"]),
-        }
-    out_dir = _write(out_root, metrics, done, draws)
-    return MonteCarloOutcome(metrics, table(metrics), out_dir)
-
-
-def _write(out_root: Path, metrics: dict, done: list[dict], draws: dict) -> Path:
-    from flightstack.experiment.figures_mc import write_boxplots
-
-    out_root.mkdir(parents=True, exist_ok=True)
-    tmp = make_staging_dir(out_root, "montecarlo")
+    metrics = study_metrics(config, seed, runs, duration)
+    store = StudyStore(out_root, controllers, runs)
     try:
-        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n")
-        per_run = {"draws": draws, "runs": {d["controller"]: d["runs"] for d in done}}
-        (tmp / "runs.json").write_text(json.dumps(per_run, allow_nan=False) + "\n")
-        write_boxplots(tmp / "boxplots.png", done, metrics)
-        final = out_root / "montecarlo"
-        if final.exists():
-            old = Path(tempfile.mkdtemp(prefix=".montecarlo-old-", dir=out_root))
-            os.replace(final, old / "montecarlo")
-            shutil.rmtree(old, ignore_errors=True)
-        os.replace(tmp, final)
-        return final
+        for d in done:
+            store.add(d)
+        metrics["controllers"] = store.controller_metrics(_stats)
+        out_dir = store.commit(metrics, study_draws(seed, runs))
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        store.abort()
         raise
+    return MonteCarloOutcome(metrics, table(metrics), out_dir)
 
 
 def table(metrics: dict) -> str:
