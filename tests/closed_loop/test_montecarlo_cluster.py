@@ -118,3 +118,28 @@ def test_the_default_path_does_not_import_dask(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "0 []"
     assert (tmp_path / "montecarlo" / "runs.json").exists()
+
+
+def test_a_chunk_that_fails_for_good_is_retried_then_the_study_writes_nothing(tmp_path, capsys, monkeypatch):
+    import flightstack.experiment.montecarlo as mc
+    from flightstack.experiment.cluster import RETRIES
+
+    fly, tries, out = mc.run_chunk, tmp_path / "tries", tmp_path / "out"
+
+    def run_chunk(controller, config, seed, runs, duration, start, stop):  # sent to the workers by value
+        if controller == "sosmc" and start == 2:
+            with open(tries, "a") as f:
+                f.write("try\n")
+            raise RuntimeError("this chunk always fails")
+        return fly(controller, config, seed, runs, duration, start, stop)
+
+    monkeypatch.setattr(mc, "run_chunk", run_chunk)
+    with cluster(2) as cl:
+        rc = main(["experiment", "montecarlo", "--controllers", ",".join(CONTROLLERS), "--runs", "4", "--duration",
+                   str(DURATION), "--out", str(out), "--no-progress", "--scheduler", cl.scheduler_address,
+                   "--chunk-runs", "1"])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert cl.scheduler_address in err and "this chunk always fails" in err and "nothing was written" in err
+    assert tries.read_text().count("try") == RETRIES + 1
+    assert not any(out.rglob("*")), list(out.rglob("*"))  # the chunks that did finish are gone too
