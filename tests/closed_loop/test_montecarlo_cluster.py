@@ -5,6 +5,8 @@ that dies mid-study; a scheduler that does not answer; the default path never im
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import threading
@@ -59,18 +61,19 @@ def test_a_cluster_flies_the_local_study_bit_for_bit(local_study, tmp_path, work
 
 
 def test_a_worker_that_dies_mid_study_loses_nothing(local_study, tmp_path):
-    """The worker busy with a chunk is closed as it runs: the scheduler runs that chunk on the other worker."""
+    """A worker process busy with a chunk is killed (SIGKILL) as it runs: the chunk runs on the other worker."""
     killed = []
-    with cluster(2) as cl, Client(cl, set_as_default=False) as client:
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, protocol="tcp://",
+                      host="127.0.0.1", scheduler_port=0) as cl, Client(cl, set_as_default=False) as client:
+        pids = client.run(os.getpid)
+
         def kill_a_busy_worker():
             deadline = time.monotonic() + 20
             while time.monotonic() < deadline:
                 busy = [w for w, keys in client.processing().items() if keys]
-                spooled = list(tmp_path.glob(".montecarlo-*/.chunks/*.jsonl"))
-                if busy and spooled:  # mid-study: a chunk is done, another runs
-                    worker = next(w for w in cl.workers.values() if w.address == busy[0])
-                    killed.append((worker.address, client.processing()[worker.address]))
-                    cl.sync(worker.close, executor_wait=False)
+                if busy and list(tmp_path.glob(".montecarlo-*/.chunks/*.jsonl")):  # mid-study: one chunk done
+                    killed.append((busy[0], client.processing()[busy[0]]))
+                    os.kill(pids[busy[0]], signal.SIGKILL)
                     return
                 time.sleep(0.005)
 
@@ -78,9 +81,8 @@ def test_a_worker_that_dies_mid_study_loses_nothing(local_study, tmp_path):
         killer.start()
         run_montecarlo_cluster(client, CONFIG, CONTROLLERS, DURATION, SEED, RUNS, tmp_path, 1, show_progress=False)
         killer.join()
-        assert killed and killed[0][1], "no worker was closed while busy"
-        assert killed[0][0] not in client.scheduler_info()["workers"]
-        assert len(client.scheduler_info()["workers"]) == 1
+        assert killed and killed[0][1], "no worker was killed while it ran a chunk"
+        assert killed[0][0] not in client.scheduler_info()["workers"]  # its nanny starts a new one, on a new port
     assert study(tmp_path) == local_study
 
 
