@@ -6,7 +6,7 @@ import threading
 
 import numpy as np
 import pytest
-from netutil import zenoh_client
+from netutil import free_tcp_port, zenoh_client
 from sim_instances import free_instance, wait_for
 
 from flightcore.io.telemetry import TelemetryPublisher
@@ -78,12 +78,18 @@ def test_a_full_queue_drops_the_oldest_and_counts_them():
 def test_a_zenoh_client_on_the_default_endpoint_gets_the_vehicles_telemetry(spawn, tmp_path):
     instance = free_instance()
     sysid = 1 + instance
+    # Besides the default endpoint, an endpoint of its own: the continuity of the 1 kHz batches is checked there.
+    # The default endpoint is held by whichever vehicle took it first, under xdist perhaps another worker's, whose
+    # exit makes its clients reconnect (a gap of about a second that is not the publisher's).
+    own_endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     proc = spawn(["up", "--no-gcs", "--speed", "1", "--instance", instance, "--hover", "2",
-                  "--params", tmp_path / "p.json",
+                  "--params", tmp_path / "p.json", "--zenoh-listen", own_endpoint,
                   "--log-dir", tmp_path / "logs"])
     proc.wait_line("telemetry on zenoh")
     session = zenoh_client(TIMEOUT_S)
+    direct = open_session(connect=[own_endpoint], mode="client", default=False)
     got: dict[str, list] = {}
+    batches_direct: list[bytes] = []
     encodings = {}
     lock = threading.Lock()
 
@@ -92,6 +98,10 @@ def test_a_zenoh_client_on_the_default_endpoint_gets_the_vehicles_telemetry(spaw
         with lock:
             got.setdefault(topic, []).append(sample.payload.to_bytes())
             encodings[topic] = str(sample.encoding)
+
+    def on_direct_batch(sample):
+        with lock:
+            batches_direct.append(sample.payload.to_bytes())
 
     def records(topic: str) -> list[dict]:
         with lock:
@@ -108,7 +118,7 @@ def test_a_zenoh_client_on_the_default_endpoint_gets_the_vehicles_telemetry(spaw
     def watched() -> bool:
         spans = [r[-1]["wall"] - r[0]["wall"] if (r := records(topic)) else 0.0 for topic in RECORDS]
         with lock:
-            batches = list(got.get("control/batch", []))
+            batches = list(batches_direct)
             has_status = "status" in got
         samples = sum(len(schema.decode_batch(p)[0]) for p in batches)
         return min(spans) >= WATCH_S and samples >= 2500 and has_status
@@ -120,13 +130,17 @@ def test_a_zenoh_client_on_the_default_endpoint_gets_the_vehicles_telemetry(spaw
             raise AssertionError(f"{e}\n{proc.text()}") from None
 
     sub = session.declare_subscriber(schema.key(sysid, "**"), on_sample)
+    direct_sub = direct.declare_subscriber(schema.key(sysid, "control/batch"), on_direct_batch)
     wait(hovering, "the vehicle hovering at 2 m")
     with lock:
         got.clear()
+        batches_direct.clear()
     wait(watched, f"{WATCH_S:g} s of records and 2500 control samples")
     sub.undeclare()
+    direct_sub.undeclare()
     with lock:
         got = {k: list(v) for k, v in got.items()}
+        got["control/batch"] = list(batches_direct)
     got.update({topic: [schema.decode_json(p) for p in got[topic]] for topic in (*RECORDS, "status")})
     # Records at 50 Hz (of the wall clock), JSON with the schema named in the encoding.
     for topic in RECORDS:
@@ -165,3 +179,4 @@ def test_a_zenoh_client_on_the_default_endpoint_gets_the_vehicles_telemetry(spaw
     assert {"state", "setpoint", "control", "status", "mission"} <= set(latest)
     assert latest["mission"]["total"] == 0 and latest["mission"]["state"] == 1  # MISSION_STATE_NO_MISSION
     session.close()
+    direct.close()
