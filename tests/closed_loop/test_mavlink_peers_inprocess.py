@@ -139,6 +139,17 @@ def test_a_passed_deadline_takes_one_datagram_per_link_and_serves_every_link(veh
     assert len(vehicle.links["api"].inbox) == 497 - 32
 
 
+def test_a_passed_deadline_cuts_a_flood_of_garbage_after_one_datagram(vehicle):
+    """Datagrams with no valid frame hand over no message, but parsing them is work: the deadline holds there too."""
+    api = vehicle.client("api")
+    vehicle.run(0.1)
+    for i in range(50):
+        api.raw(bytes([0xFD, 9, 0, 0, i]) + bytes(40), ("garbage", 1))
+    before = vehicle.links["api"].drained
+    vehicle.face.service(vehicle.record, deadline_ns=0)
+    assert vehicle.links["api"].drained - before == 1 and vehicle.links["api"].bad_frames > 0
+
+
 def test_the_service_starts_with_the_next_link_each_time(vehicle):
     order = []
     for link in vehicle.face.links:

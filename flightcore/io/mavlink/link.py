@@ -113,11 +113,12 @@ class Link:
     def receive(self, deadline_ns: int | None = None):
         """The messages waiting, as the caller takes them (a generator: each is parsed when taken and handled
         before the next is parsed): from at most MAX_DATAGRAMS new datagrams, and none more once
-        `time.perf_counter_ns()` is past `deadline_ns` (after the first message). A datagram left part-way is
-        finished first at the next call."""
+        `time.perf_counter_ns()` is past `deadline_ns` — checked after each message and after each datagram, so
+        one message or one datagram of garbage is always taken. A datagram left part-way is finished first at the
+        next call."""
         if self.signing is not None:
             self.signing.stamp(self)
-        datagrams = 0
+        datagrams, worked = 0, False
         while True:
             if self._unfinished is None:
                 if datagrams == MAX_DATAGRAMS:
@@ -128,11 +129,13 @@ class Link:
                 datagrams += 1
                 self._unfinished = self.accept(*datagram)
             msg = next(self._unfinished, None)
-            if msg is None:
+            if msg is None:  # that datagram is done (garbage only, perhaps: then parsing it was the work)
                 self._unfinished = None
-                continue
-            yield msg
-            if deadline_ns is not None and time.perf_counter_ns() >= deadline_ns:
+                worked = worked or datagrams > 0
+            else:
+                worked = True
+                yield msg
+            if worked and deadline_ns is not None and time.perf_counter_ns() >= deadline_ns:
                 return
 
     def status(self) -> dict:
