@@ -26,6 +26,7 @@ from gcs import markup
 from gcs.access import PageAccess, page_token
 from gcs.commands import VehicleLink
 from gcs.feed import STALE_S, Feed
+from gcs.instruments import hud_svg
 from gcs.scene import VehicleModel, add_ground
 from gcs.webserver import start_page
 from groundtools import planfile
@@ -65,7 +66,8 @@ class GroundStation:
         self.vehicle_hosts = vehicle_hosts or {}
         self._wanted = select  # shown first once it is seen
         self._reference: Home | None = None  # the page's frame: the first vehicle origin seen
-        self.waypoints: list[tuple[float, float, float]] = []  # added on the page: north, east, altitude (m)
+        self.waypoints: list[tuple[float, float, float]] = []  # added on the page: north, east, up (m)
+        self._shown = None  # (sysid, t, values, controller): the full-rate plots' window as last drawn
         self.frames = 0
         self.panel_updates = 0
         self.errors = 0
@@ -81,6 +83,8 @@ class GroundStation:
         self.vehicle_menu = gui.add_dropdown("Vehicle", ["(none yet)"], initial_value="(none yet)")
         self.vehicle_menu.on_update(lambda _: self._select(self.vehicle_menu.value))
         self.hud = gui.add_markdown("waiting for telemetry on zenoh …")
+        self.follow = gui.add_checkbox("Follow", False, hint="the camera follows the selected vehicle, keeping "
+                                       "its distance and direction")
         with gui.add_folder("Commands"):
             self.arm_button = gui.add_button("Arm")
             self.disarm_button = gui.add_button("Disarm")
@@ -100,7 +104,7 @@ class GroundStation:
         self.mission_button.on_click(lambda _: self._do(lambda link: link.start_mission()))
         with gui.add_folder("Mission", expand_by_default=False):
             self.plan_upload = gui.add_upload_button("Load .plan / WPL file")
-            self.wp = gui.add_vector3("Waypoint N, E, alt (m)", (5.0, 0.0, 3.0), step=0.5)
+            self.wp = gui.add_vector3("Waypoint N, E, U (m)", (5.0, 0.0, 3.0), step=0.5)
             self.add_wp_button = gui.add_button("Add waypoint")
             self.wp_list = gui.add_markdown("no waypoints added")
             self.send_wp_button = gui.add_button("Upload waypoints")
@@ -136,6 +140,8 @@ class GroundStation:
                 (t, t, t, t, t), (uplot.Series(label="t (s)"), *[uplot.Series(label=n, stroke=c, width=1.0)
                                   for n, c in zip(("σz", "σφ", "σθ", "σψ"), RGB, strict=True)]),
                 title="Sliding variables (1 kHz)", aspect=1.6)
+            self.csv_button = gui.add_button("CSV of the shown window")
+        self.csv_button.on_click(self._send_csv)
 
     def _select(self, label: str) -> None:
         sysid = int(label.split()[-1]) if label.startswith("vehicle") else None
@@ -188,7 +194,7 @@ class GroundStation:
     def _add_waypoint(self) -> None:
         n, e, alt = (float(c) for c in self.wp.value)
         self.waypoints.append((n, e, alt))
-        self.wp_list.content = "\n".join(f"{i}. N {p[0]:g} E {p[1]:g} alt {p[2]:g} m"
+        self.wp_list.content = "\n".join(f"{i}. N {p[0]:g} E {p[1]:g} U {p[2]:g} m"
                                          for i, p in enumerate(self.waypoints, 1))
 
     def _clear_waypoints(self) -> None:
@@ -252,6 +258,8 @@ class GroundStation:
                 print(f"gcs: vehicle {sysid} seen", file=self.out, flush=True)
             model.show(True)
             model.pose(state, rotors if age < STALE_S else [0.0] * 4, dt)
+            if sysid == self.selected and self.follow.value:
+                self._follow(model.origin.position, state["pos"])
             if self.frames % 10 == 0:
                 snap = self.feed.snapshot(sysid)
                 model.place(self._offset((snap["status"] or {}).get("origin")))
@@ -260,6 +268,18 @@ class GroundStation:
                 link = self.links.get(sysid)  # a vehicle never selected has no link: not checked yet
                 model.marks(lost=age > STALE_S, mavlink=mavlink_state(link) if link is not None else "unchecked")
         self.frames += 1
+
+    def _follow(self, origin, pos) -> None:
+        """Every page's camera looks at the vehicle, from where it was relative to its old target."""
+        target = np.asarray(origin, dtype=float) + np.asarray(pos, dtype=float)
+        for client in self.server.get_clients().values():
+            camera = client.camera
+            try:
+                look_at, position = np.array(camera.look_at), np.array(camera.position)
+            except AssertionError:  # that page has not told its camera yet
+                continue
+            if np.linalg.norm(target - look_at) > 1e-3:
+                camera.position = position + (target - look_at)  # moves its look_at along: the offset is kept
 
     def _offset(self, origin) -> tuple[float, float, float]:
         """Where a vehicle's local origin lies in the page's frame (NWU of the first origin seen)."""
@@ -315,6 +335,19 @@ class GroundStation:
             t, v = t[keep], v[keep]
             self.wrench_plot.data = (t, *(np.ascontiguousarray(v[:, i]) for i in range(4)))
             self.sigma_plot.data = (t, *(np.nan_to_num(v[:, 8 + i]) for i in range(4)))
+            self._shown = (snap["sysid"], t, v, (snap["status"] or {}).get("controller"))
+
+    def _send_csv(self, event) -> None:
+        """The full-rate plots' samples in their shown window, as a CSV download to the page that asked."""
+        shown = self._shown
+        if event.client is None:
+            return
+        if shown is None:
+            self._say("no full-rate samples shown yet")
+            return
+        sysid, t, v, controller = shown
+        event.client.send_file_download(f"vehicle{sysid}-1khz.csv", window_csv(t, v, controller),
+                                        save_immediately=True)
 
     def close(self) -> bool:
         """Stop the page and the links; False if the zenoh session would not close in time."""
@@ -336,6 +369,34 @@ def _num(value, spec: str) -> str:
     return markup.text("?" if value is None else value)
 
 
+def position_neu(pos) -> str:
+    """A NWU position as north, east, up in metres (east = −y), as the waypoint fields ask for them."""
+    n, w, u = (pos + [None] * 3)[:3] if isinstance(pos, list) else (None, None, None)
+    east = -w if isinstance(w, (int, float)) and not isinstance(w, bool) else w
+    return f"N {_num(n, '.2f')} E {_num(east, '.2f')} U {_num(u, '.2f')} m"
+
+
+# The plotted full-rate series: (column in BATCH_FIELDS order, header with its SI unit). A sliding variable's
+# unit is its controller's: σ = e + (1/c1)·sig(ė)^(p/q) (NTSMC) is in e's, σ = ė + λe (FOSMC, SOSMC) in ė's.
+WRENCH_COLUMNS = ((0, "thrust (N)"), (1, "tau_x (N*m)"), (2, "tau_y (N*m)"), (3, "tau_z (N*m)"))
+SIGMA_UNITS = {"ntsmc": ("m", "rad"), "fosmc": ("m/s", "rad/s"), "sosmc": ("m/s", "rad/s")}
+
+
+def window_csv(t, v, controller) -> bytes:
+    """Rows t (s) and every plotted 1 kHz series; empty fields where a series has no value (NaN)."""
+    family = controller.split("-")[0] if isinstance(controller, str) else ""  # ntsmc-hga: ntsmc's σ
+    lin, ang = SIGMA_UNITS.get(family, ("none: no sliding variables",) * 2 if family == "px4pid" else ("?", "?"))
+    header = ["t (s)", *(h for _, h in WRENCH_COLUMNS)] + [
+        f"{name} ({lin if name == 'sigma_z' else ang})" for name in ("sigma_z", "sigma_phi", "sigma_theta",
+                                                                    "sigma_psi")]
+    cols = [c for c, _ in WRENCH_COLUMNS] + [8, 9, 10, 11]
+    out = [",".join(header)]
+    for k in range(len(t)):
+        row = [f"{t[k]:.6f}"] + ["" if not np.isfinite(v[k, c]) else format(float(v[k, c]), ".9g") for c in cols]
+        out.append(",".join(row))
+    return ("\n".join(out) + "\n").encode()
+
+
 def mavlink_state(link: VehicleLink | None) -> str:
     """"heard" (its heartbeat on MAVLink lately), "waiting" (a new link), or "unverified" (heard on zenoh only)."""
     if link is None:
@@ -355,10 +416,11 @@ def hud_text(snap: dict, feed: Feed, link: VehicleLink | None = None) -> str:
     lost = age > STALE_S
     battery = status.get("battery") or {}
     lines = [
+        hud_svg(state) + "\n",  # an HTML block of its own (it ends at the blank line the join makes)
         f"**vehicle {snap['sysid']}** · **{t(status.get('mode', '?'))}** · "
         f"{'**ARMED**' if status.get('armed') else 'disarmed'} · {'landed' if status.get('landed') else 'flying'}",
-        f"altitude {_num(pos[2], '.2f')} m · speed {_num(state.get('speed', 0.0), '.2f')} m/s · position N "
-        f"{_num(pos[0], '.2f')} W {_num(pos[1], '.2f')} m",
+        f"altitude {_num(pos[2], '.2f')} m · speed {_num(state.get('speed', 0.0), '.2f')} m/s · position "
+        f"{position_neu(pos)}",
         f"battery {_num(battery.get('percent'), 'g')} % ({_num(battery.get('voltage', 0.0), '.2f')} V) · telemetry "
         f"{'lost' if lost else 'ok'} ({age:.1f} s) · controller {t(status.get('controller', '?'))}",
         f"tick rate {_num(status.get('tick_rate_hz', 0.0), '.0f')} Hz · real-time factor "

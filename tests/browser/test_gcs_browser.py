@@ -97,6 +97,35 @@ def wait_text(page, text: str, timeout_s: float = TIMEOUT_S) -> None:
     page.get_by_text(text).first.wait_for(timeout=timeout_s * 1000)
 
 
+POSITION = re.compile(r"position N (-?\d+\.\d\d) E (-?\d+\.\d\d) U (-?\d+\.\d\d) m")
+
+
+def hud_position(page, near, tol_m: float, timeout_s: float = TIMEOUT_S) -> tuple[float, float, float]:
+    """North, east, up as the HUD shows them, once within `tol_m` of `near` on every axis."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        m = POSITION.search(page.locator("body").inner_text())
+        got = tuple(float(c) for c in m.groups()) if m else None
+        if got and all(abs(g - w) <= tol_m for g, w in zip(got, near, strict=True)):
+            return got
+        assert time.monotonic() < deadline, f"the HUD shows {got}, not within {tol_m} m of {near}"
+        time.sleep(0.2)
+
+
+def check_follow(page, target, tol_m: float = 0.3) -> None:
+    """Ticking "Follow" turns the page's camera to the vehicle at `target`: seen in the camera the page reports
+    back to the ground station (viser's ViewerCameraMessage, msgpack on its websocket)."""
+    def looks_at_target(payload) -> bool:
+        if not isinstance(payload, bytes):
+            return False
+        m = msgspec.msgpack.decode(payload)
+        return m.get("type") == "ViewerCameraMessage" and all(
+            abs(a - b) <= tol_m for a, b in zip(m["look_at"], target, strict=True))
+
+    with _SOCKETS[page].expect_event("framesent", looks_at_target, timeout=10_000):
+        page.get_by_role("checkbox", name="Follow", exact=True).dispatch_event("click")
+
+
 def test_the_page_shows_the_vehicle_arms_it_and_takes_it_off(spawn, tmp_path, browser):
     instance, port = free_instance(), free_tcp_port()
     sysid = 1 + instance
@@ -151,6 +180,28 @@ def test_the_page_survives_a_vehicle_restart_and_warns_of_bad_telemetry(spawn, t
     sim, core = vehicle()
     page = open_page(browser, url)
     wait_text(page, f"vehicle {sysid} · AUTO.LOITER · ARMED")
+    # The pilot's view of the hovering vehicle: N, E, U; the horizon level; the 1 kHz samples of the plots'
+    # window as a CSV.
+    hud_position(page, (0.0, 0.0, 1.5), 0.3)
+    horizon = page.locator("#fs-horizon").get_attribute("transform", timeout=TIMEOUT_S * 1000)
+    roll, pitch_px = (float(c) for c in re.fullmatch(r"rotate\((\S+)\) translate\(0 (\S+)\)", horizon).groups())
+    assert abs(roll) < 2.0 and abs(pitch_px) < 4.0, horizon  # level within 2° (2 px per degree of pitch)
+    assert page.locator("#fs-alt-tape").get_attribute("data-value").startswith("1.")
+    with page.expect_download(timeout=10_000) as got:
+        click(page, "CSV of the shown window")
+    assert got.value.suggested_filename == f"vehicle{sysid}-1khz.csv"
+    lines = Path(got.value.path()).read_text().splitlines()
+    assert lines[0] == ("t (s),thrust (N),tau_x (N*m),tau_y (N*m),tau_z (N*m),sigma_z (m),sigma_phi (rad),"
+                        "sigma_theta (rad),sigma_psi (rad)"), lines[0]
+    rows = [[float(c) for c in line.split(",")] for line in lines[1:]]
+    steps = [round((b[0] - a[0]) * 1e6) for a, b in zip(rows, rows[1:], strict=False)]
+    assert len(rows) >= 100 and all(s > 0 for s in steps), (len(rows), set(steps))
+    run = best = 0
+    for step in steps:  # the longest run of consecutive 1 ms samples
+        run = run + 1 if step == 1000 else 0
+        best = max(best, run)
+    assert best >= 100, (len(rows), set(steps))
+    assert all(2.0 < r[1] < 12.0 for r in rows), "a hover's thrust: about the weight of its 0.65 kg"
     core.signal(15)
     sim.signal(15)
     assert core.wait(TIMEOUT_S) == 0 and sim.wait(TIMEOUT_S) == 0

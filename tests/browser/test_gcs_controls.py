@@ -17,8 +17,10 @@ from sim_instances import free_instance
 from test_gcs_browser import (  # noqa: F401 (browser: the fixture)
     ARTIFACTS,
     browser,
+    check_follow,
     click,
     free_tcp_port,
+    hud_position,
     link_in,
     open_page,
     sent,
@@ -203,10 +205,10 @@ def test_the_pages_controls_command_the_vehicle(spawn, tmp_path, browser):  # no
         v.until(v.armed, "the vehicle armed")
         points, was = [(4.0, 0.0, 3.0), (4.0, 3.0, 3.5)], (5.0, 0.0, 3.0)  # the page's first is (5, 0, 3)
         for p in points:
-            set_vector(page, "Waypoint N, E, alt (m)", p, was)
+            set_vector(page, "Waypoint N, E, U (m)", p, was)
             was = p
             click(page, "Add waypoint")
-            wait_text(page, f"N {p[0]:g} E {p[1]:g} alt {p[2]:g} m")  # a markdown list: its numbers are drawn
+            wait_text(page, f"N {p[0]:g} E {p[1]:g} U {p[2]:g} m")  # a markdown list: its numbers are drawn
         click(page, "Upload waypoints")
         wait_text(page, "2 waypoints: 3 items uploaded")
         got = v.download()  # a take-off and the two waypoints
@@ -222,6 +224,10 @@ def test_the_pages_controls_command_the_vehicle(spawn, tmp_path, browser):  # no
         assert v.reached == {0, 1, 2}, v.reached
         assert v.current.total == 3
         wait_text(page, "of 3 (complete)")  # the HUD
+        # Held at the last waypoint, 3 m east (y = −3 in the vehicle's NWU): the HUD says N 4 E 3 U 3.5, and the
+        # camera, told to follow, looks at it there (the page's scene is NWU).
+        hud_position(page, points[-1], 0.3)
+        check_follow(page, (points[-1][0], -points[-1][1], points[-1][2]))
 
         # --- Return, Hold, Land ------------------------------------------------------------------------------
         for button, mode in (("Return (RTL)", "RTL"), ("Hold", "LOITER"), ("Land", "LAND")):
