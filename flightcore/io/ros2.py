@@ -19,10 +19,9 @@ from __future__ import annotations
 
 import math
 import os
-import threading
 import time
-from collections import deque
 
+from flightcore.io.outbox import QueuedPublisher
 from flightmath.frames import euler_to_matrix, euler_to_quat, nwu_to_ned, quat_multiply, rotate_transposed
 from flightmath.geo import Home, ned_to_geodetic
 from flightproto import ros2_keys as keys
@@ -31,7 +30,6 @@ RECORD_PERIOD_S = 0.02  # odometry, imu, wrench at most 50 Hz (wall clock), as t
 SLOW_PERIOD_S = 0.2  # battery and the fix at 5 Hz (wall clock)
 CLOCK_PERIOD_US = 10_000  # /clock at 100 Hz of simulated time
 QUEUE_MAX = 256
-JOIN_S = 0.5
 GRAVITY_MPS2 = 9.80665
 _Q_NWU_TO_ENU = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))  # +90° about z
 
@@ -51,7 +49,7 @@ def typestore(distro: str):
     return get_typestore(Stores.ROS2_HUMBLE if distro == "humble" else Stores.ROS2_JAZZY)
 
 
-class Ros2Publisher:
+class Ros2Publisher(QueuedPublisher):
     def __init__(self, session, distro: str, sysid: int, origin: Home, domain_id: int | None = None,
                  namespace: str | None = None, queue_max: int = QUEUE_MAX):
         """`session`: an open zenoh session, shared (not closed here). `origin`: the local frame's geodetic
@@ -69,8 +67,7 @@ class Ros2Publisher:
         import numpy as np
 
         self._np = np
-        self.queue: deque = deque(maxlen=queue_max)
-        self.dropped = self.published = self.errors = 0
+        self.published = 0
         self.session_id = str(session.zid())
         lv = session.liveliness()
         self._tokens = [lv.declare_token(keys.node_token(domain_id, self.session_id, 0, self.namespace,
@@ -91,10 +88,7 @@ class Ros2Publisher:
         self._next_clock_us = -1
         self._last_t_us = -1
         self._prev_vel: tuple | None = None  # (t_us, v_nwu) of the last odometry: the acceleration
-        self._wake = threading.Event()
-        self._running = True
-        self._thread = threading.Thread(target=self._run, name="ros2", daemon=True)
-        self._thread.start()
+        self._start_outbox("ros2", queue_max)
 
     # --- the loop's side (between ticks; cheap) --------------------------------------------------------
 
@@ -120,19 +114,10 @@ class Ros2Publisher:
     def event(self, t_us: int, text: str, severity: int = 6) -> None:  # no ROS topic for events (yet)
         pass
 
-    def _push(self, item) -> None:
-        q = self.queue
-        if len(q) == q.maxlen:
-            self.dropped += 1
-        q.append(item)
-        self._wake.set()
-
     def close(self) -> None:
         """Stop the thread, undeclare the publishers and the liveliness tokens (ROS sees the node leave). The
         session stays open: it is the telemetry's."""
-        self._running = False
-        self._wake.set()
-        self._thread.join(timeout=JOIN_S)
+        self._stop_outbox()
         for entity in [*self._tokens, *self._pubs.values()]:  # the tokens first: ROS sees the node leave
             try:
                 entity.undeclare()
@@ -141,25 +126,7 @@ class Ros2Publisher:
 
     # --- the thread -----------------------------------------------------------------------------------
 
-    def _run(self) -> None:
-        try:
-            os.sched_setaffinity(0, range(os.cpu_count() or 1))
-        except OSError:
-            pass
-        while self._running:
-            self._wake.wait(0.5)
-            self._wake.clear()
-            while self.queue:
-                try:
-                    item = self.queue.popleft()
-                except IndexError:
-                    break
-                try:
-                    self.publish_item(item)
-                except Exception:  # a bad value costs one message, never the thread
-                    self.errors += 1
-
-    def publish_item(self, item) -> None:
+    def _publish(self, item) -> None:
         if item[0] == "clock":
             self._put("clock", self.clock(item[1]))
             return

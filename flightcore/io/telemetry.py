@@ -13,12 +13,11 @@ A queryable on `flightstack/<sysid>/latest` answers with the latest records, so 
 from __future__ import annotations
 
 import math
-import os
 import sys
 import threading
 import time
-from collections import deque
 
+from flightcore.io.outbox import QueuedPublisher
 from flightmath.frames import euler_to_quat, nwu_to_ned, wrap_pi
 from flightmath.geo import Home, ned_to_geodetic
 from flightproto import telemetry as schema
@@ -29,22 +28,16 @@ RECORD_PERIOD_S = 0.02  # state, setpoint and control at most 50 Hz (wall clock)
 STATUS_PERIOD_S = 0.2
 MISSION_PERIOD_S = 1.0
 QUEUE_MAX = 256
-JOIN_S = 0.5  # how long a stop waits for the publisher thread (it wakes at least every 0.5 s)
 _NAN4 = (math.nan,) * 4
 
 
-class TelemetryPublisher:
+class TelemetryPublisher(QueuedPublisher):
     def __init__(self, session, sysid: int, describe=None, queue_max: int = QUEUE_MAX):
         """`session`: an open zenoh session (closed by `close`); `describe()` → the status fields that only
         the loop and the MAVLink face know (battery, links, tick rate …), called at the status rate."""
         self.session, self.sysid = session, sysid
         self.describe = describe or (lambda: {})
-        self.queue: deque = deque(maxlen=queue_max)
-        self.dropped = 0
         self.published = 0
-        self.errors = 0
-        self._wake = threading.Event()
-        self._running = True
         self._batch_t: list[int] = []
         self._batch_v: list[tuple] = []
         now = time.perf_counter()
@@ -64,8 +57,7 @@ class TelemetryPublisher:
         # A thread holding the GIL could keep the tick waiting for up to the switch interval (5 ms by
         # default); at 100 µs the tick gets it back within a tenth of its period.
         sys.setswitchinterval(1e-4)
-        self._thread = threading.Thread(target=self._run, name="telemetry", daemon=True)
-        self._thread.start()
+        self._start_outbox("telemetry", queue_max)
 
     # --- the loop's side (between ticks; cheap) --------------------------------------------------------
 
@@ -100,20 +92,11 @@ class TelemetryPublisher:
     def event(self, t_us: int, text: str, severity: int = 6) -> None:
         self._push(("event", t_us, time.time(), text, severity))
 
-    def _push(self, item) -> None:
-        q = self.queue
-        if len(q) == q.maxlen:
-            self.dropped += 1  # deque(maxlen) drops the oldest itself
-        q.append(item)
-        self._wake.set()
-
     def close(self) -> bool:
         """Stop the thread and close the session, in about a second at most (the core's whole stop has
         flightproto.process.EXIT_DEADLINE_S); False if the session would not close in time (see
         flightproto.zenoh_session.close_session). What is still queued is dropped: a stop does not wait for it."""
-        self._running = False
-        self._wake.set()
-        self._thread.join(timeout=JOIN_S)  # a daemon thread: one stuck in a put is left behind, not waited for
+        self._stop_outbox()
         try:
             self._queryable.undeclare()
             for p in self._pubs.values():
@@ -123,24 +106,6 @@ class TelemetryPublisher:
         return close_session(self.session)
 
     # --- the thread -----------------------------------------------------------------------------------
-
-    def _run(self) -> None:
-        try:  # off the tick's CPU where the loop is pinned: this thread may run on any
-            os.sched_setaffinity(0, range(os.cpu_count() or 1))
-        except OSError:
-            pass
-        while self._running:
-            self._wake.wait(0.5)
-            self._wake.clear()
-            while self.queue:
-                try:
-                    item = self.queue.popleft()
-                except IndexError:
-                    break
-                try:
-                    self._publish(item)
-                except Exception:  # a bad value must cost one record, never the thread
-                    self.errors += 1
 
     def _publish(self, item) -> None:
         kind = item[0]
