@@ -14,6 +14,10 @@ class Mode(IntEnum):
     AUTO_RTL = 5
     AUTO_LAND = 6
     OFFBOARD = 7
+    ORBIT = 8  # MAV_CMD_DO_ORBIT: PX4 flies it as a POSCTL sub-mode
+    ALTCTL = 9  # sticks: roll/pitch angles, climb rate; holds altitude
+    STABILIZED = 10  # sticks: roll/pitch angles, collective thrust
+    AUTO_FOLLOW_TARGET = 11  # FOLLOW_TARGET messages followed
 
 
 # (main mode, sub mode) of PX4's px4_custom_mode.
@@ -25,11 +29,16 @@ PX4_MODES: dict[Mode, tuple[int, int]] = {
     Mode.AUTO_RTL: (4, 5),
     Mode.AUTO_LAND: (4, 6),
     Mode.OFFBOARD: (6, 0),
+    Mode.ORBIT: (3, 1),  # PX4_CUSTOM_MAIN_MODE_POSCTL, PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT
+    Mode.ALTCTL: (2, 0),
+    Mode.STABILIZED: (7, 0),
+    Mode.AUTO_FOLLOW_TARGET: (4, 8),
 }
 _BY_PX4 = {v: k for k, v in PX4_MODES.items()}
 PX4_NAMES = {Mode.POSCTL: "POSCTL", Mode.AUTO_TAKEOFF: "AUTO.TAKEOFF", Mode.AUTO_LOITER: "AUTO.LOITER",
              Mode.AUTO_MISSION: "AUTO.MISSION", Mode.AUTO_RTL: "AUTO.RTL", Mode.AUTO_LAND: "AUTO.LAND",
-             Mode.OFFBOARD: "OFFBOARD"}
+             Mode.OFFBOARD: "OFFBOARD", Mode.ORBIT: "ORBIT", Mode.ALTCTL: "ALTCTL", Mode.STABILIZED: "STABILIZED",
+             Mode.AUTO_FOLLOW_TARGET: "AUTO.FOLLOW_TARGET"}
 
 
 def custom_mode(mode: Mode) -> int:

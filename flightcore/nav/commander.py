@@ -167,7 +167,7 @@ def _set_mode(s: Status, r: SetMode, c: Conditions) -> Decision:
         if not c.offboard_ok:
             return Decision(s, False, f"mode {name} refused: no offboard setpoints streaming")
         return Decision(replace(s, mode=m), True, f"mode {name}", "offboard")
-    raise AssertionError(m)
+    return Decision(s, False, f"mode {name} refused: not flown by this vehicle")
 
 
 def _reposition(s: Status, r: Reposition, c: Conditions) -> Decision:
