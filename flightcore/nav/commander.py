@@ -28,7 +28,7 @@ from flightcore.control.trajectories import Hover, Transition
 from flightcore.nav import failsafes
 from flightcore.nav.battery import Battery
 from flightcore.nav.mission_executor import MissionExecutor
-from flightcore.nav.offboard import OffboardReference
+from flightcore.nav.offboard import offboard_reference
 from flightcore.nav.settings import FlightSettings
 from flightmath.airframe import Airframe
 from flightmath.state import MeasuredState
@@ -406,7 +406,9 @@ class Commander:
             self.reference = Hover(x, y, z, yaw) if self.status.landed else self._hold_reference()
             self.mission.resume()
         elif action == "offboard":
-            self.reference = OffboardReference(self.offboard_setpoint, (x, y, z), yaw)
+            s, af = self._state, self.airframe
+            self.reference = offboard_reference(self.offboard_setpoint, self.reference, (x, y, z),
+                                                (s.roll_rad, s.pitch_rad, yaw), af.mass_kg * af.gravity_mps2)
         elif action == "goto":
             to_yaw = yaw if request.yaw_rad is None else request.yaw_rad
             self.reference = Transition.at_speed((x, y, z), request.point, self._t,

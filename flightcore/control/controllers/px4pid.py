@@ -11,6 +11,11 @@ gains (docs/control.md, "Baselines"), in the paper's NWU/FLU frames:
   N·m by the largest torque the rotors can give: l·b·Ω_max² (roll, pitch) and 2·d·Ω_max² (yaw).
 Integrators stop while the mixer reports saturation (PX4's anti-windup does the same).
 Written against an `Ops` backend so it runs in batches too.
+
+An AttitudeReference (an attitude target) skips the position and velocity loops, as PX4's mc_att_control flies
+vehicle_attitude_setpoint in OFFBOARD attitude control and STABILIZED: its attitude through the attitude P (its yaw
+rate as the feed-forward), or its body rates straight into the rate loop (vehicle_rates_setpoint); its thrust as
+given, or without one the vertical position/velocity loop holds its z reference (ALTCTL), tilt-compensated.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ from __future__ import annotations
 import math
 
 from flightcore.control.controllers.gains import Px4PidGains
-from flightcore.control.types import Reference, Wrench
+from flightcore.control.types import AttitudeReference, Reference, Wrench
 from flightmath.airframe import Airframe
 from flightmath.frames import euler_to_quat
 from flightmath.ops import SCALAR, Ops
@@ -58,70 +63,72 @@ class Px4PidController:
         o, k = self.ops, self.k
         run = 1.0 - saturated  # 0 freezes the integrators (saturated may be a per-vehicle array)
         alpha = self._lowpass(dt)
+        if type(ref) is AttitudeReference:  # the one check the position path pays
+            thrust, rp, rq, rr = self._attitude_target(s, ref, dt, run, alpha)
+        else:
+            # Position P → velocity setpoint, limited.
+            vx = ref.vx_mps + k.mpc_xy_p * (ref.x_m - s.x_m)
+            vy = ref.vy_mps + k.mpc_xy_p * (ref.y_m - s.y_m)
+            vz = ref.vz_mps + k.mpc_z_p * (ref.z_m - s.z_m)
+            vh = o.sqrt(vx * vx + vy * vy)
+            lim = o.minimum(1.0, k.mpc_xy_vel_max / o.maximum(vh, 1e-9))
+            vx, vy = vx * lim, vy * lim
+            vz = o.minimum(o.maximum(vz, -k.mpc_z_vel_max_dn), k.mpc_z_vel_max_up)
 
-        # Position P → velocity setpoint, limited.
-        vx = ref.vx_mps + k.mpc_xy_p * (ref.x_m - s.x_m)
-        vy = ref.vy_mps + k.mpc_xy_p * (ref.y_m - s.y_m)
-        vz = ref.vz_mps + k.mpc_z_p * (ref.z_m - s.z_m)
-        vh = o.sqrt(vx * vx + vy * vy)
-        lim = o.minimum(1.0, k.mpc_xy_vel_max / o.maximum(vh, 1e-9))
-        vx, vy = vx * lim, vy * lim
-        vz = o.minimum(o.maximum(vz, -k.mpc_z_vel_max_dn), k.mpc_z_vel_max_up)
-
-        # Velocity PID → acceleration setpoint.
-        vel = (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps)
-        if self.prev_vel is None:
+            # Velocity PID → acceleration setpoint.
+            vel = (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps)
+            if self.prev_vel is None:
+                self.prev_vel = vel
+            for i in range(3):
+                self.dvel[i] = self.dvel[i] + alpha * ((vel[i] - self.prev_vel[i]) / dt - self.dvel[i])
             self.prev_vel = vel
-        for i in range(3):
-            self.dvel[i] = self.dvel[i] + alpha * ((vel[i] - self.prev_vel[i]) / dt - self.dvel[i])
-        self.prev_vel = vel
-        ex, ey, ez = vx - vel[0], vy - vel[1], vz - vel[2]
-        iv = self.vel_int
-        iv[0] = iv[0] + ex * dt * run
-        iv[1] = iv[1] + ey * dt * run
-        iv[2] = iv[2] + ez * dt * run
-        ax = ref.ax_mps2 + k.mpc_xy_vel_p * ex + k.mpc_xy_vel_i * iv[0] - k.mpc_xy_vel_d * self.dvel[0]
-        ay = ref.ay_mps2 + k.mpc_xy_vel_p * ey + k.mpc_xy_vel_i * iv[1] - k.mpc_xy_vel_d * self.dvel[1]
-        az = ref.az_mps2 + k.mpc_z_vel_p * ez + k.mpc_z_vel_i * iv[2] - k.mpc_z_vel_d * self.dvel[2]
+            ex, ey, ez = vx - vel[0], vy - vel[1], vz - vel[2]
+            iv = self.vel_int
+            iv[0] = iv[0] + ex * dt * run
+            iv[1] = iv[1] + ey * dt * run
+            iv[2] = iv[2] + ez * dt * run
+            ax = ref.ax_mps2 + k.mpc_xy_vel_p * ex + k.mpc_xy_vel_i * iv[0] - k.mpc_xy_vel_d * self.dvel[0]
+            ay = ref.ay_mps2 + k.mpc_xy_vel_p * ey + k.mpc_xy_vel_i * iv[1] - k.mpc_xy_vel_d * self.dvel[1]
+            az = ref.az_mps2 + k.mpc_z_vel_p * ez + k.mpc_z_vel_i * iv[2] - k.mpc_z_vel_d * self.dvel[2]
 
-        # Thrust vector with tilt limit (z part floored so the vehicle never asks to fly inverted).
-        fz = o.maximum(az + self.g, 0.1 * self.g)
-        fh = o.sqrt(ax * ax + ay * ay)
-        lim = o.minimum(1.0, fz * self.tan_tilt / o.maximum(fh, 1e-9))
-        fx, fy = ax * lim, ay * lim
-        fn = o.sqrt(fx * fx + fy * fy + fz * fz)
-        zx, zy, zz = fx / fn, fy / fn, fz / fn
-        thrust = self.m * fz / zz
+            # Thrust vector with tilt limit (z part floored so the vehicle never asks to fly inverted).
+            fz = o.maximum(az + self.g, 0.1 * self.g)
+            fh = o.sqrt(ax * ax + ay * ay)
+            lim = o.minimum(1.0, fz * self.tan_tilt / o.maximum(fh, 1e-9))
+            fx, fy = ax * lim, ay * lim
+            fn = o.sqrt(fx * fx + fy * fy + fz * fz)
+            zx, zy, zz = fx / fn, fy / fn, fz / fn
+            thrust = self.m * fz / zz
 
-        # Attitude setpoint from body z and yaw (PX4 bodyzToAttitude): x_c ⟂ z in the yaw direction.
-        psi = ref.yaw_rad
-        ycx, ycy = -o.sin(psi), o.cos(psi)
-        bx_x, bx_y, bx_z = ycy * zz, -ycx * zz, ycx * zy - ycy * zx  # y_c × z
-        n = o.sqrt(bx_x * bx_x + bx_y * bx_y + bx_z * bx_z)
-        bx_x, bx_y, bx_z = bx_x / n, bx_y / n, bx_z / n
-        by_z = zx * bx_y - zy * bx_x  # (z × x)_z
-        # ZYX angles of R_sp = [x y z]: φ = atan2(R21, R22), θ = −asin(R20), ψ by construction.
-        roll_sp = o.atan2(by_z, zz)
-        pitch_sp = o.asin(o.minimum(o.maximum(-bx_z, -1.0), 1.0))
-        self.attitude_sp = (roll_sp, pitch_sp, psi)
-        qsp = euler_to_quat(roll_sp, pitch_sp, psi, o)
+            # Attitude setpoint from body z and yaw (PX4 bodyzToAttitude): x_c ⟂ z in the yaw direction.
+            psi = ref.yaw_rad
+            ycx, ycy = -o.sin(psi), o.cos(psi)
+            bx_x, bx_y, bx_z = ycy * zz, -ycx * zz, ycx * zy - ycy * zx  # y_c × z
+            n = o.sqrt(bx_x * bx_x + bx_y * bx_y + bx_z * bx_z)
+            bx_x, bx_y, bx_z = bx_x / n, bx_y / n, bx_z / n
+            by_z = zx * bx_y - zy * bx_x  # (z × x)_z
+            # ZYX angles of R_sp = [x y z]: φ = atan2(R21, R22), θ = −asin(R20), ψ by construction.
+            roll_sp = o.atan2(by_z, zz)
+            pitch_sp = o.asin(o.minimum(o.maximum(-bx_z, -1.0), 1.0))
+            self.attitude_sp = (roll_sp, pitch_sp, psi)
+            qsp = euler_to_quat(roll_sp, pitch_sp, psi, o)
 
-        # Attitude P: q_e = q⁻¹ ⊗ q_sp → body-rate setpoint.
-        qw, qx, qy, qz = euler_to_quat(s.roll_rad, s.pitch_rad, s.yaw_rad, o)
-        sw, sx, sy, sz = qsp
-        ew = qw * sw + qx * sx + qy * sy + qz * sz
-        exq = qw * sx - qx * sw - qy * sz + qz * sy
-        eyq = qw * sy + qx * sz - qy * sw - qz * sx
-        ezq = qw * sz - qx * sy + qy * sx - qz * sw
-        sgn = o.where(ew < 0.0, -1.0, 1.0)
-        rmax, ymax = k.mc_rollrate_max_rad, k.mc_yawrate_max_rad
-        # Yaw-rate feed-forward from the reference, expressed in the body frame (z component).
-        ff = ref.yaw_rate_radps
-        cf, sf = o.cos(s.roll_rad), o.sin(s.roll_rad)
-        ct, st = o.cos(s.pitch_rad), o.sin(s.pitch_rad)
-        rp = _clip(o, 2.0 * k.mc_roll_p * sgn * exq - ff * st, rmax)
-        rq = _clip(o, 2.0 * k.mc_pitch_p * sgn * eyq + ff * sf * ct, rmax)
-        rr = _clip(o, 2.0 * k.mc_yaw_p * sgn * ezq + ff * cf * ct, ymax)
+            # Attitude P: q_e = q⁻¹ ⊗ q_sp → body-rate setpoint.
+            qw, qx, qy, qz = euler_to_quat(s.roll_rad, s.pitch_rad, s.yaw_rad, o)
+            sw, sx, sy, sz = qsp
+            ew = qw * sw + qx * sx + qy * sy + qz * sz
+            exq = qw * sx - qx * sw - qy * sz + qz * sy
+            eyq = qw * sy + qx * sz - qy * sw - qz * sx
+            ezq = qw * sz - qx * sy + qy * sx - qz * sw
+            sgn = o.where(ew < 0.0, -1.0, 1.0)
+            rmax, ymax = k.mc_rollrate_max_rad, k.mc_yawrate_max_rad
+            # Yaw-rate feed-forward from the reference, expressed in the body frame (z component).
+            ff = ref.yaw_rate_radps
+            cf, sf = o.cos(s.roll_rad), o.sin(s.roll_rad)
+            ct, st = o.cos(s.pitch_rad), o.sin(s.pitch_rad)
+            rp = _clip(o, 2.0 * k.mc_roll_p * sgn * exq - ff * st, rmax)
+            rq = _clip(o, 2.0 * k.mc_pitch_p * sgn * eyq + ff * sf * ct, rmax)
+            rr = _clip(o, 2.0 * k.mc_yaw_p * sgn * ezq + ff * cf * ct, ymax)
 
         # Rate PID → normalised torque → N·m.
         rate = (s.p_radps, s.q_radps, s.r_radps)
@@ -139,6 +146,43 @@ class Px4PidController:
         uy = k.mc_pitchrate_p * e1 + ir[1] - k.mc_pitchrate_d * self.drate[1]
         uz = k.mc_yawrate_p * e2 + ir[2]
         return Wrench(thrust, ux * self.scale_xy, uy * self.scale_xy, uz * self.scale_z)
+
+    def _attitude_target(self, s: MeasuredState, ref: AttitudeReference, dt: float, run, alpha):
+        """→ (thrust, rate setpoint P, Q, R) of an attitude target (scalar: one vehicle)."""
+        o, k = self.ops, self.k
+        roll_sp, pitch_sp, psi = ref.roll_rad, ref.pitch_rad, ref.yaw_rad
+        self.attitude_sp = (roll_sp, pitch_sp, psi)
+        cf, sf = math.cos(s.roll_rad), math.sin(s.roll_rad)
+        ct, st = math.cos(s.pitch_rad), math.sin(s.pitch_rad)
+        if ref.thrust_n is not None:
+            thrust = ref.thrust_n
+        else:  # the vertical loops alone, as in update (PX4's ALTCTL), with the thrust projected on the body axis
+            vz = ref.vz_mps + k.mpc_z_p * (ref.z_m - s.z_m)
+            vz = min(max(vz, -k.mpc_z_vel_max_dn), k.mpc_z_vel_max_up)
+            if self.prev_vel is None:
+                self.prev_vel = (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps)
+            self.dvel[2] = self.dvel[2] + alpha * ((s.vz_nwu_mps - self.prev_vel[2]) / dt - self.dvel[2])
+            self.prev_vel = (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps)
+            ez = vz - s.vz_nwu_mps
+            self.vel_int[2] = self.vel_int[2] + ez * dt * run
+            az = ref.az_mps2 + k.mpc_z_vel_p * ez + k.mpc_z_vel_i * self.vel_int[2] - k.mpc_z_vel_d * self.dvel[2]
+            thrust = self.m * max(az + self.g, 0.1 * self.g) / max(cf * ct, 0.1)
+        rmax, ymax = k.mc_rollrate_max_rad, k.mc_yawrate_max_rad
+        rates = ref.body_rates_radps
+        if rates is not None:  # a rate target: straight into the rate loop
+            return thrust, _clip(o, rates[0], rmax), _clip(o, rates[1], rmax), _clip(o, rates[2], ymax)
+        # Attitude P on q_e = q⁻¹ ⊗ q_sp, as in update.
+        qw, qx, qy, qz = euler_to_quat(s.roll_rad, s.pitch_rad, s.yaw_rad, o)
+        sw, sx, sy, sz = euler_to_quat(roll_sp, pitch_sp, psi, o)
+        ew = qw * sw + qx * sx + qy * sy + qz * sz
+        exq = qw * sx - qx * sw - qy * sz + qz * sy
+        eyq = qw * sy + qx * sz - qy * sw - qz * sx
+        ezq = qw * sz - qx * sy + qy * sx - qz * sw
+        sgn = -1.0 if ew < 0.0 else 1.0
+        ff = ref.yaw_rate_radps
+        return (thrust, _clip(o, 2.0 * k.mc_roll_p * sgn * exq - ff * st, rmax),
+                _clip(o, 2.0 * k.mc_pitch_p * sgn * eyq + ff * sf * ct, rmax),
+                _clip(o, 2.0 * k.mc_yaw_p * sgn * ezq + ff * cf * ct, ymax))
 
 
 def _clip(o: Ops, x, lim: float):

@@ -12,13 +12,19 @@ Equivalent control, exact:
     τz = Izz·Ṙ_d − (Ixx − Iyy)PQ
 then each channel's switching term is added (−c2·sgn σ for NTSMC), in N or N·m as the paper has it.
 This replaces the paper's (32), (37), (38), which carry typos and couple the axes.
+
+An AttitudeReference (an attitude target: OFFBOARD's SET_ATTITUDE_TARGET, STABILIZED, ALTCTL) is the attitude
+laws' native input, the position loop skipped: φ_ref, θ_ref go through the position loop's own command filters
+(so φ̇_ref, φ̈_ref, θ̇_ref, θ̈_ref are consistent, and a switch between the two paths is seamless); ψ_ref, ψ̇_ref,
+ψ̈_ref are taken as given, as in the position path. Its thrust is flown as given, or, without one, the altitude
+law holds its z reference (docs/control.md, "Attitude targets").
 """
 
 from __future__ import annotations
 
 from flightcore.control.controllers.gains import PositionGains
 from flightcore.control.controllers.position import PositionLoop
-from flightcore.control.types import Reference, Wrench
+from flightcore.control.types import AttitudeReference, Reference, Wrench
 from flightmath.airframe import Airframe
 from flightmath.frames import wrap_pi
 from flightmath.ops import SCALAR, Ops
@@ -52,8 +58,12 @@ class SlidingModeController:
     def update(self, s: MeasuredState, ref: Reference, dt: float, saturated=False, rotor_gyro_radps=0.0) -> Wrench:
         o = self.ops
         sin, cos = o.sin, o.cos
-        acc_z, sig_z, sw_z = self.z_law.update(s.z_m - ref.z_m, s.vz_nwu_mps - ref.vz_mps, ref.az_mps2, dt, saturated)
-        (phr, dphr, ddphr), (thr, dthr, ddthr) = self.position.update(s, ref, dt)
+        if type(ref) is AttitudeReference:  # the one check the position path pays
+            acc_z, sig_z, sw_z, (phr, dphr, ddphr), (thr, dthr, ddthr) = self._attitude_target(s, ref, dt, saturated)
+        else:
+            acc_z, sig_z, sw_z = self.z_law.update(s.z_m - ref.z_m, s.vz_nwu_mps - ref.vz_mps, ref.az_mps2, dt,
+                                                   saturated)
+            (phr, dphr, ddphr), (thr, dthr, ddthr) = self.position.update(s, ref, dt)
 
         phi, theta = s.roll_rad, s.pitch_rad
         p, q, r = s.p_radps, s.q_radps, s.r_radps
@@ -87,3 +97,17 @@ class SlidingModeController:
         self.sigma = (sig_z, sig_f, sig_t, sig_p)
         self.attitude_sp = (phr, thr, ref.yaw_rad)
         return Wrench(thrust, tau_x, tau_y, tau_z)
+
+    def _attitude_target(self, s: MeasuredState, ref: AttitudeReference, dt: float, saturated):
+        """The altitude channel's (acc_z, σz, switch) and the filtered roll and pitch references of an attitude
+        target. A given thrust T comes out of `thrust = m·(g + acc_z)/tilt + switch` exactly as (−g, 0, T): the
+        altitude law does not run and the thrust is not tilt-compensated (PX4 flies an attitude target's thrust
+        along the body axis as it is)."""
+        if ref.thrust_n is None:
+            acc_z, sig_z, sw_z = self.z_law.update(s.z_m - ref.z_m, s.vz_nwu_mps - ref.vz_mps, ref.az_mps2, dt,
+                                                   saturated)
+        else:
+            acc_z, sig_z, sw_z = -self.g, 0.0, ref.thrust_n
+        pos = self.position
+        return (acc_z, sig_z, sw_z, pos.roll_filter.update(ref.roll_rad, dt),
+                pos.pitch_filter.update(ref.pitch_rad, dt))

@@ -13,7 +13,7 @@ the links heard (a GCS heartbeat, an offboard setpoint, a command) and sends wha
     commands.py    {MAV_CMD: handler} → commander requests, COMMAND_ACK
     parameters.py  PARAM_REQUEST_LIST / _READ / PARAM_SET
     missions.py    the mission transfer protocol, MISSION_SET_CURRENT, MISSION_ITEM_REACHED / _CURRENT
-    setpoints.py   SET_POSITION_TARGET_* → offboard setpoints
+    setpoints.py   SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET → offboard setpoints
     streams.py     rates and the telemetry messages
     link.py        framing, who may speak, UDP; peers.py the peers each link serves
     signing.py     MAVLink 2 signing (the key: flightproto.signing), SETUP_SIGNING
@@ -99,6 +99,7 @@ class MavlinkFace:
         r.add("HEARTBEAT", self._heartbeat, Target.NONE)
         r.add(("COMMAND_LONG", "COMMAND_INT"), self.commands.handle)
         r.add(("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"), self.setpoints.handle)
+        r.add("SET_ATTITUDE_TARGET", self.setpoints.handle_attitude)
         r.add("REQUEST_DATA_STREAM", self._request_data_stream)
         r.add("SET_MODE", self._set_mode, Target.SYSTEM)
         r.add("PARAM_REQUEST_LIST", p.request_list)

@@ -18,7 +18,7 @@ from dataclasses import replace
 from pymavlink.dialects.v20 import common as M
 
 from flightcore.nav import bounds
-from flightcore.nav.offboard import IGNORE_POS, IGNORE_YAW, setpoint_from_ned
+from flightcore.nav.offboard import IGNORE_POS, IGNORE_YAW, attitude_setpoint_from_frd, setpoint_from_ned
 from flightmath.frames import wrap_pi
 from flightmath.geo import Home, geodetic_to_ned
 from flightproto.statustext import Severity
@@ -62,6 +62,15 @@ class Setpoints:
         sp, problem = self._bounded(sp)
         if sp is None:
             return self._reject(t_us, problem)
+        self.commander.offboard(sp)
+
+    def handle_attitude(self, link, msg) -> None:
+        """SET_ATTITUDE_TARGET: an attitude or body-rate target with thrust (flightcore.nav.offboard)."""
+        t_us = self.now_us()
+        sp, reason = attitude_setpoint_from_frd(t_us * 1e-6, msg.type_mask, tuple(msg.q), msg.body_roll_rate,
+                                                msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust)
+        if sp is None:
+            return self._reject(t_us, reason)
         self.commander.offboard(sp)
 
     def _bounded(self, sp):
