@@ -40,6 +40,8 @@ class CoreLoop:
         self.exit_on_sim_loss = exit_on_sim_loss
         self.busy_poll = busy_poll
         self.face = face
+        if face is not None:  # the IMU/baro streams read the simulator's latest HIL_SENSOR, decoded only then
+            face.streams.sensor = lambda: getattr(link, "sensor", None)
         self.label = f"{label}  " if label else ""
         self.telemetry = telemetry
         self.status_period_s = status_period_s

@@ -68,6 +68,7 @@ class Commands:
         self.commander, self.origin, self.takeoff_alt, self.latest = commander, origin, takeoff_alt, latest
         self.streams, self.missions, self.broadcast, self.say = streams, missions, broadcast, say
         self.failed = 0  # handlers that raised (a bug): each still got its ACK, FAILED
+        self.asking = None  # the link of the command being handled
         self.handlers: dict[int, Callable[[CommandArgs], Result]] = {
             M.MAV_CMD_COMPONENT_ARM_DISARM: self.arm_disarm,
             M.MAV_CMD_NAV_TAKEOFF: self.takeoff,
@@ -79,12 +80,14 @@ class Commands:
             M.MAV_CMD_DO_SET_MISSION_CURRENT: self.set_mission_current,
             M.MAV_CMD_DO_SET_MODE: self.set_mode,
             M.MAV_CMD_SET_MESSAGE_INTERVAL: self.set_message_interval,
+            M.MAV_CMD_GET_MESSAGE_INTERVAL: self.get_message_interval,
             M.MAV_CMD_REQUEST_MESSAGE: self.request_message,
             M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self._sent("AUTOPILOT_VERSION", p),
         }
 
     def handle(self, link, msg) -> None:
         """The router's handler for COMMAND_LONG and COMMAND_INT: one ACK, whatever happens."""
+        self.asking = link  # where a handler's own answer goes (GET_MESSAGE_INTERVAL's MESSAGE_INTERVAL)
         try:
             result, reason = self.result_of(msg)
         except Exception as e:  # a handler's bug: the client still gets its answer, and we hear of it
@@ -199,6 +202,13 @@ class Commands:
     def set_message_interval(self, p: CommandArgs) -> Result:
         problem = self.streams.set_interval(p.p1, p.p2)
         return (DENIED, problem) if problem else (ACCEPTED, "")
+
+    def get_message_interval(self, p: CommandArgs) -> Result:
+        """MESSAGE_INTERVAL on the asking link, then ACCEPTED, for any id: as PX4 (mavlink_receiver.cpp
+        get_message_interval), 0 µs for a message that is off or not streamed at all."""
+        msg_id = int(round(p.p1)) if math.isfinite(p.p1) and 0 <= p.p1 < 65536 else 0  # uint16 on the wire
+        self.asking.send(self.streams.mav.message_interval_encode(msg_id, self.streams.interval_of(p.p1)))
+        return ACCEPTED, ""
 
     def request_message(self, p: CommandArgs) -> Result:
         return self._sent(NAMES_BY_ID.get(int(p.p1)) if math.isfinite(p.p1) else None, p)

@@ -14,7 +14,7 @@ the links heard (a GCS heartbeat, an offboard setpoint, a command) and sends wha
     parameters.py  PARAM_REQUEST_LIST / _READ / PARAM_SET
     missions.py    the mission transfer protocol, MISSION_SET_CURRENT, MISSION_ITEM_REACHED / _CURRENT
     setpoints.py   SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET → offboard setpoints
-    streams.py     rates and the telemetry messages
+    streams.py     rates and the telemetry messages; requested.py those sent only when asked for
     link.py        framing, who may speak, UDP; peers.py the peers each link serves
     signing.py     MAVLink 2 signing (the key: flightproto.signing), SETUP_SIGNING
     textlimit.py   the STATUSTEXT rate limit; tlog.py the .tlog, capped
@@ -28,6 +28,7 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as M
 
+from flightcore.io.loop import FACE_DIVISOR
 from flightcore.io.mavlink import ftp
 from flightcore.io.mavlink.commands import Commands
 from flightcore.io.mavlink.link import Link, UdpLink
@@ -41,6 +42,7 @@ from flightcore.io.mavlink.textlimit import TextLimiter
 from flightcore.io.mavlink.tlog import MAX_BYTES, Tlog
 from flightcore.nav.commander import SetMode
 from flightcore.params.store import ParamStore
+from flightcore.tick import NOMINAL_DT_US
 from flightmath.geo import Home
 from flightproto import statustext
 from flightproto.modes import mode_from_custom
@@ -48,6 +50,7 @@ from flightproto.ports import mavlink_links, sysid
 from flightproto.signing import key_path
 from flightproto.statustext import Severity
 
+FACE_PERIOD_US = FACE_DIVISOR * NOMINAL_DT_US  # between two services of the face, when not busy
 DATA_LINK_LINKS = ("gcs", "api")  # where a GCS heartbeat keeps the data link alive (not onboard: docs/mavlink.md)
 MISSION_KINDS = ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST_LIST", "MISSION_REQUEST",
                  "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_CLEAR_ALL")
@@ -89,7 +92,7 @@ class MavlinkFace:
         self.telemetry_errors = 0  # messages that could not be built or packed
         self.on_text = None  # on_text(t_us, text, severity): every STATUSTEXT, also for the telemetry
         c = self.commander
-        self.streams = Streams(self.sysid, c, home)
+        self.streams = Streams(self.sysid, c, home, core.airframe.max_thrust_n)
         self.router = r = Router(self.sysid, self.statustext)
         self.missions = Missions(c, home, self.statustext, self.send_all, self.broadcast, clock)
         self.parameters = p = Parameters(self.sysid, params, core, self.statustext, lambda: self.signing.active)
@@ -143,8 +146,9 @@ class MavlinkFace:
 
     @property
     def busy(self) -> bool:
-        """A mission transfer is going on: serve the links at every tick, so each round trip is one tick."""
-        return self.missions.busy
+        """A mission transfer is going on (serve the links at every tick, so each round trip is one tick), or a
+        stream is asked for faster than the loop's FACE_DIVISOR ticks (it is then served at every tick)."""
+        return self.missions.busy or 0 < self.streams.fastest_us < FACE_PERIOD_US
 
     def send_all(self, msg) -> None:
         for link in self.links:

@@ -1,6 +1,12 @@
 """The vehicle's telemetry streams: their rates (PX4-like defaults, SET_MESSAGE_INTERVAL, the older
 REQUEST_DATA_STREAM) and the messages themselves, built from the tick's record (flightcore.tick.TickRecord) and
-the commander's state. Every NWU → NED conversion comes from flightmath.frames (docs/frames.md).
+the commander's state; those PX4 streams that are off here until asked for are built in requested.py. Every
+NWU → NED conversion comes from flightmath.frames (docs/frames.md).
+
+Rates as PX4 serves them (src/modules/mavlink/mavlink_receiver.cpp set_message_interval, mavlink_stream.cpp
+update): any interval > 0 is accepted; a stream is sent at most once per service of the face, so one faster than
+the tick (1 ms of simulated time) goes out every tick; GET_MESSAGE_INTERVAL answers the interval that was set.
+A stream shorter than the face's period makes the face `busy`, so the loop serves it every tick.
 """
 
 from __future__ import annotations
@@ -10,6 +16,7 @@ import time
 
 from pymavlink.dialects.v20 import common as M
 
+from flightcore.io.mavlink.requested import Requested
 from flightmath.frames import euler_nwu_to_ned, euler_to_quat, flu_to_frd, nwu_to_ned, quat_nwu_to_ned, wrap_pi
 from flightmath.geo import Home, ned_to_geodetic
 from flightproto.modes import Mode, custom_mode
@@ -17,6 +24,10 @@ from flightproto.simlink import new_mavlink
 
 # PX4's base_mode per main mode: CUSTOM | STABILIZE | GUIDED | AUTO for auto modes, | MANUAL_INPUT for POSCTL.
 _BASE_AUTO, _BASE_POSCTL = 29, 81
+_BASE_ORBIT = 17  # CUSTOM | STABILIZE: PX4's HEARTBEAT.hpp from ORBIT's control mode (neither manual nor auto)
+# PX4's HEARTBEAT.hpp: flag_control_manual_enabled → MANUAL_INPUT, flag_control_attitude_enabled → STABILIZE: 81 in
+# each of its stick modes (POSCTL, ALTCTL, STABILIZED); AUTO.FOLLOW_TARGET is an auto mode (29).
+_MANUAL_MODES = (Mode.POSCTL, Mode.ALTCTL, Mode.STABILIZED)
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
            | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS
            | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
@@ -25,14 +36,21 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | 
            | M.MAV_SYS_STATUS_GEOFENCE | M.MAV_SYS_STATUS_PREARM_CHECK)
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
+                | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
 # Default stream rates (Hz), PX4-like for a GCS link.
 DEFAULT_RATES_HZ = {
     "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 2.0, "ATTITUDE": 20.0,
     "ATTITUDE_QUATERNION": 10.0, "LOCAL_POSITION_NED": 10.0, "GLOBAL_POSITION_INT": 10.0, "GPS_RAW_INT": 5.0,
     "VFR_HUD": 4.0, "HOME_POSITION": 0.5, "SYSTEM_TIME": 1.0, "BATTERY_STATUS": 1.0, "MISSION_CURRENT": 1.0,
+    "ORBIT_EXECUTION_STATUS": 2.0,  # PX4's 2 Hz; sent only while the vehicle orbits
 }
-MSG_IDS = {name: getattr(M, f"MAVLINK_MSG_ID_{name}") for name in (*DEFAULT_RATES_HZ, "AUTOPILOT_VERSION")}
+# PX4 streams this vehicle can fill, off until asked for (requested.py builds them; nothing runs while they are off).
+ON_REQUEST = ("HIGHRES_IMU", "SCALED_IMU", "SCALED_PRESSURE", "ATTITUDE_TARGET", "POSITION_TARGET_LOCAL_NED",
+              "POSITION_TARGET_GLOBAL_INT", "ODOMETRY", "ESTIMATOR_STATUS", "VIBRATION", "SERVO_OUTPUT_RAW",
+              "ACTUATOR_OUTPUT_STATUS", "ALTITUDE")
+MSG_IDS = {name: getattr(M, f"MAVLINK_MSG_ID_{name}")
+           for name in (*DEFAULT_RATES_HZ, *ON_REQUEST, "AUTOPILOT_VERSION")}
 NAMES_BY_ID = {v: k for k, v in MSG_IDS.items()}
 # REQUEST_DATA_STREAM's groups (the old way MAVProxy and others ask for rates), as ArduPilot and PX4 map them.
 DATA_STREAMS = {
@@ -45,17 +63,31 @@ DATA_STREAMS = {
 
 
 def _default_us(name: str) -> int:
-    return int(1e6 / DEFAULT_RATES_HZ[name])
+    """The default interval; -1 (off) for a stream that is off until asked for."""
+    return int(1e6 / DEFAULT_RATES_HZ[name]) if name in DEFAULT_RATES_HZ else -1
 
 
 class Streams:
-    def __init__(self, sysid: int, commander, origin: Home):
+    def __init__(self, sysid: int, commander, origin: Home, max_thrust_n: float = math.inf):
         """`origin`: the geodetic point of the local frame's (0, 0, 0); `commander`: mode, home, battery,
-        mission and failsafes come from it."""
+        mission and failsafes come from it; `max_thrust_n`: the airframe's (ATTITUDE_TARGET's thrust scale).
+        `sensor` (set by whoever has the simulator's link): a callable → the latest HIL_SENSOR, or None."""
         self.sysid, self.commander, self.origin = sysid, commander, origin
         self.mav = new_mavlink(sysid, 1)  # builds messages; each link packs and numbers them itself
+        self.requested = Requested(self.mav, origin, lambda: commander.home, max_thrust_n)
         self.interval_us = {name: _default_us(name) for name in DEFAULT_RATES_HZ}  # < 0: off
         self._due_us: dict[str, int] = {}
+        self._active: dict[str, int] = {}  # the streams on, {name: interval µs}: all `due` looks at
+        self.fastest_us = 0  # the shortest interval on (0: none)
+        self._changed()
+
+    @property
+    def sensor(self):
+        return self.requested.sensor
+
+    @sensor.setter
+    def sensor(self, source) -> None:
+        self.requested.sensor = source
 
     # --- rates -----------------------------------------------------------------------------------------
 
@@ -64,13 +96,27 @@ class Streams:
         self._due_us.clear()
 
     def due(self, t_us: int) -> list[str]:
-        """The streams due at t_us (each then scheduled one interval on)."""
+        """The streams due at t_us. Each is then due one interval after it was due (not after it went out), as
+        PX4 schedules them, so a rate that is no multiple of the service period keeps its average; after a gap
+        longer than an interval (or for one shorter than the service period) one interval after now."""
         out = []
-        for name, interval in self.interval_us.items():
-            if interval > 0 and t_us >= self._due_us.get(name, 0):
-                self._due_us[name] = t_us + interval
+        due_us = self._due_us
+        for name, interval in self._active.items():
+            due = due_us.get(name, 0)
+            if t_us >= due:
+                due_us[name] = due + interval if t_us - due < interval else t_us + interval
                 out.append(name)
         return out
+
+    def _changed(self) -> None:
+        self._active = {name: us for name, us in self.interval_us.items() if us > 0}
+        self.fastest_us = min(self._active.values(), default=0)
+
+    def interval_of(self, msg_id: float) -> int:
+        """GET_MESSAGE_INTERVAL's answer, as PX4 gives it (mavlink_receiver.cpp get_message_interval): the interval
+        set (µs), or 0 for a stream that is off or unknown (the spec would say −1 for off: PX4 says 0)."""
+        name = NAMES_BY_ID.get(int(round(msg_id))) if math.isfinite(msg_id) else None
+        return max(self.interval_us.get(name, 0), 0) if name is not None else 0
 
     def set_interval(self, msg_id: float, interval_us: float) -> str | None:
         """SET_MESSAGE_INTERVAL: 0 the default rate, < 0 off, else every `interval_us` (at most 2³¹ µs, ≈ 36 min).
@@ -85,6 +131,8 @@ class Streams:
             return f"message interval: {interval_us} us is not a finite number"  # ASCII: pymavlink reads it so
         self.interval_us[name] = (_default_us(name) if interval_us == 0 else -1 if interval_us < 0
                                   else max(1, int(min(interval_us, 2**31))))  # 0 < interval < 1 µs is not "off"
+        self._due_us.pop(name, None)  # a new rate starts now, as PX4's stream object restarts
+        self._changed()
         return None
 
     def request_data_stream(self, stream_id: int, rate_hz: int, start: int) -> None:
@@ -97,18 +145,24 @@ class Streams:
                     self.interval_us[name] = int(1e6 / rate_hz)
                 else:  # started at no rate: the default
                     self.interval_us[name] = _default_us(name)
+        self._changed()
 
     # --- messages --------------------------------------------------------------------------------------
 
     def build(self, name: str, record):
         """Message `name` as of the tick `record` (None before the first tick), or None if it cannot be built
         yet; a value outside its field raises (struct.error) for the caller to count."""
+        builder = self.requested.builders.get(name)
+        if builder is not None:
+            return None if record is None else builder(record)
         mav, c = self.mav, self.commander
         status = c.status
         t_us = 0 if record is None else record.t_us
         boot_ms = t_us // 1000
         if name == "HEARTBEAT":
-            base = (_BASE_POSCTL if status.mode is Mode.POSCTL else _BASE_AUTO)
+            base = (_BASE_POSCTL if status.mode in _MANUAL_MODES else _BASE_AUTO)
+            if status.mode is Mode.ORBIT:
+                base = _BASE_ORBIT
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED if status.armed else 0
             state = M.MAV_STATE_ACTIVE if status.armed else M.MAV_STATE_STANDBY
             return mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, custom_mode(status.mode),
@@ -116,6 +170,13 @@ class Streams:
         if name == "AUTOPILOT_VERSION":
             return mav.autopilot_version_encode(CAPABILITIES, 1 << 24 | 14 << 16, 0, 0, 0, [0] * 8, [0] * 8,
                                                 [0] * 8, 0, 0, self.sysid)
+        if name == "ORBIT_EXECUTION_STATUS":  # PX4's streams/ORBIT_EXECUTION_STATUS.hpp: MAV_FRAME_GLOBAL, the
+            o = getattr(c, "orbit", None)  # centre's lat/lon·1e7 and altitude AMSL, radius > 0 clockwise
+            if status.mode is not Mode.ORBIT or o is None:
+                return None
+            lat, lon, alt = ned_to_geodetic(self.origin, *nwu_to_ned(o.center))
+            return mav.orbit_execution_status_encode(t_us, o.signed_radius_m, M.MAV_FRAME_GLOBAL,
+                                                     int(round(lat * 1e7)), int(round(lon * 1e7)), alt)
         b = c.battery
         current_ca = min(int(b.current_a * 100), 32767)  # int16 on the wire; a fast test drain exceeds it
         if name == "SYS_STATUS":
