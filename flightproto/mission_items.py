@@ -5,11 +5,20 @@ mission without importing pymavlink. tests/unit/test_mission.py holds every valu
 
 # MAV_CMD: the items a mission may hold
 MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_LOITER_UNLIM = 17
+MAV_CMD_NAV_LOITER_TURNS = 18  # refused, as PX4 refuses it
 MAV_CMD_NAV_LOITER_TIME = 19
 MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_NAV_DELAY = 93
+MAV_CMD_CONDITION_YAW = 115  # refused, as PX4 refuses it
+MAV_CMD_DO_JUMP = 177
 MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_CMD_DO_SET_HOME = 179
+MAV_CMD_DO_LAND_START = 189
+MAV_CMD_DO_SET_ROI_LOCATION = 195
+MAV_CMD_DO_SET_ROI_NONE = 197
 
 # MAV_FRAME: the frames their coordinates may be in
 MAV_FRAME_GLOBAL = 0

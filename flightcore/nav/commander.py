@@ -368,6 +368,9 @@ class Commander:
         ref, request = self.mission.update(t, state, self.reference.at(t), self.status.landed, flown)
         if ref is not None:
             self.reference = ref
+        if self.mission.home_request is not None:  # a DO_SET_HOME item: PX4's navigator hands it to the commander
+            self.home, self.mission.home_request = self.mission.home_request, None
+            self._say("home set by the mission")
         if self.mission.complete and not was_complete:
             self._say("mission complete" + ("; returning" if request == "rtl" else ""))
         if request == "rtl":

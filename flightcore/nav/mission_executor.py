@@ -1,11 +1,20 @@
-"""The mission executor: flies checked mission items (flightcore.nav.mission) one after another.
+"""The mission executor: flies checked mission items (flightcore.nav.mission) one after another, as PX4's navigator
+(src/modules/navigator/mission.cpp, mission_block.cpp) and its auto flight task fly them.
 
-Each leg is a minimum-jerk transition from rest to rest (flightcore.control.trajectories.Transition), so position,
-velocity and acceleration of the reference are continuous — the NTSMC needs ÿ_ref — and the horizontal
-speed peaks at the cruise speed (MPC_XY_CRUISE, or the mission's DO_CHANGE_SPEED), the vertical at the
-climb speed. The vehicle stops at every waypoint (no corner cutting): a waypoint is reached when its leg
-has ended and the vehicle is within the acceptance radius (horizontal, the item's or NAV_ACC_RAD) and
-NAV_MC_ALT_RAD (vertical); it then holds for the item's hold time and goes on.
+Waypoints are flown through (flightcore.nav.mission_path): a waypoint with no hold time followed by another
+position item is passed inside its acceptance radius at the corner speed PX4 gives the turn, on a path whose
+position, velocity and acceleration are continuous (the NTSMC needs ÿ_ref), with |a| ≤ MPC_ACC_HOR and
+|jerk| ≤ MPC_JERK_AUTO on the straight parts. The vehicle stops where PX4 stops: a hold time, the last position
+item, a loiter, a delay, a land, or a turn PX4's rule flies at (almost) no speed. A fly-through waypoint counts as
+reached once the vehicle is within its acceptance radius (the item's or NAV_ACC_RAD, and NAV_MC_ALT_RAD) on the
+turn, or when the turn ends; a stop when its leg has ended and the vehicle is within them.
+
+Items without a position take effect as they come, as PX4's do: DO_CHANGE_SPEED, DO_SET_ROI_LOCATION /
+DO_SET_ROI_NONE (the nose points at the ROI while flying), DO_SET_HOME (`home_request`, taken by the commander),
+DO_LAND_START (a marker: `land_start_index()`), and DO_JUMP with PX4's counter (mission_base.cpp
+getNonJumpItem: a jump whose count is below its repeat count adds one and goes to its target, else the mission
+goes on after it; the counters start from 0 with each new mission or restart, and MISSION_CURRENT never shows
+a DO_JUMP). NAV_LOITER_UNLIM holds for ever (it is never reached, as in PX4); NAV_DELAY holds for its time.
 
 Started armed on the ground, a mission whose current item is not a take-off climbs to MIS_TAKEOFF_ALT
 first (as PX4 does). A LAND item descends until the commander detects the touchdown; an RTL item hands
@@ -19,11 +28,14 @@ import math
 from collections import deque
 
 from flightcore.control.trajectories import Hover, Transition
+from flightcore.nav import mission_path as P
 from flightmath.frames import wrap_pi
 from flightmath.state import MeasuredState
 from flightproto.mission_state import MissionState
 
 LAND_BELOW_M = -0.3  # aim under the ground so the touchdown is firm; the land detector ends it
+_INSTANT = ("speed", "roi", "roi_none", "set_home", "land_start", "jump")
+_THROUGH_INTO = ("waypoint", "loiter", "loiter_unlim", "land")  # what a waypoint may be flown through toward
 
 
 def leg(start, end, t0: float, h_speed: float, v_speed: float, yaw: float, yaw_end: float | None = None):
@@ -35,14 +47,21 @@ def leg(start, end, t0: float, h_speed: float, v_speed: float, yaw: float, yaw_e
     return Transition(tuple(start), tuple(end), t0, duration, yaw, yaw_end)
 
 
+def _limits(s):
+    """PX4's MPC_ACC_HOR, MPC_JERK_AUTO, MPC_XY_TRAJ_P from the settings when they carry them, else PX4's defaults."""
+    return (getattr(s, "acc_hor_mps2", P.MPC_ACC_HOR), getattr(s, "jerk_auto_mps3", P.MPC_JERK_AUTO),
+            getattr(s, "xy_traj_p", P.MPC_XY_TRAJ_P))
+
+
 class MissionExecutor:
     def __init__(self):
         self.items: tuple = ()
         self.reached: deque[int] = deque()
+        self.fly_through = True  # False: stop at every waypoint (the stop-and-go of bench/bench_mission_flythrough.py)
         self.load(())
 
     def load(self, items: tuple) -> None:
-        """A new mission: it starts again from its first item."""
+        """A new mission: it starts again from its first item, its jump counters at 0."""
         self.items = tuple(items)
         self.current = 0
         self.started = False
@@ -51,11 +70,20 @@ class MissionExecutor:
         self._phase: str | None = None
         self._speed: float | None = None
         self._until = 0.0
+        self._jumps: dict[int, int] = {}  # DO_JUMP item → jumps done
+        self._entry = None  # (Path, Corner, previous waypoint): the turn the next leg begins with
+        self.roi: tuple | None = None
+        self._roi_blend: tuple | None = None  # (roi, t0, yaw0) of the yaw's turn toward it
+        self.home_request: tuple | None = None  # DO_SET_HOME: where home is to be (NWU), for the commander
+
+    def land_start_index(self) -> int | None:
+        """The first DO_LAND_START item (where a mission landing begins, for RTL_TYPE), or None."""
+        return next((i for i, it in enumerate(self.items) if it.kind == "land_start"), None)
 
     def set_current(self, seq: int) -> bool:
         if not 0 <= seq < len(self.items):
             return False
-        self.current, self.complete, self._phase, self.landing = seq, False, None, False
+        self.current, self.complete, self._phase, self.landing, self._entry = seq, False, None, False, None
         return True
 
     def resume(self) -> None:
@@ -63,7 +91,7 @@ class MissionExecutor:
         starts over."""
         if self.complete:
             self.load(self.items)
-        self._phase, self.landing = None, False
+        self._phase, self.landing, self._entry = None, False, None
 
     def mission_state(self, in_mission_mode: bool) -> MissionState:
         if not self.items:
@@ -87,13 +115,26 @@ class MissionExecutor:
                 self._phase = None
                 return self._plan(t, state, self._leg.at(t), False, settings)
             return None, None
+        if self._phase == "through":
+            turn_start = self._path.start_of(self._corner)
+            if t >= turn_start and self._near(state, self._target, self._radius, s) or t >= self._path.end_s:
+                self.reached.append(self.current)
+                self._entry = (self._path, self._corner, self._target)
+                self.current += 1
+                return self._plan(t, state, ref_now, False, settings)
+            return None, None
         if self._phase == "fly":
             if t >= self._until and self._near(state, self._target, self._radius, s):
+                if self.items[self.current].kind == "loiter_unlim":
+                    self._phase, self._until = "hold", math.inf  # PX4: never reached
+                    return None, None
                 self.reached.append(self.current)
                 self._phase, self._until = "hold", t + self._hold
             return None, None
-        if self._phase == "hold":
+        if self._phase in ("hold", "delay"):
             if t >= self._until:
+                if self._phase == "delay":
+                    self.reached.append(self.current)
                 self.current += 1
                 return self._plan(t, state, ref_now, landed, settings)
             return None, None
@@ -101,7 +142,8 @@ class MissionExecutor:
             if t >= self._until:
                 self._phase, self.landing = "descend", True
                 x, y, z = self._target
-                return leg((x, y, z), (x, y, LAND_BELOW_M), t, 1.0, s.land_speed_mps, ref_now.yaw_rad), None
+                return self._roi_yaw(leg((x, y, z), (x, y, LAND_BELOW_M), t, 1.0, s.land_speed_mps, ref_now.yaw_rad),
+                                     t, ref_now.yaw_rad), None
             return None, None
         if self._phase == "descend" and landed:
             self.reached.append(self.current)
@@ -109,18 +151,62 @@ class MissionExecutor:
             self._finish()
         return None, None
 
+    # --- the items without a position -----------------------------------------------------------------
+
+    def _walk(self, state) -> None:
+        """Apply the instant items from `current` on, following DO_JUMPs with their counters, up to the next item
+        that flies (or the end)."""
+        for _ in range(len(self.items) * (1 + sum(it.repeat for it in self.items if it.kind == "jump")) + 1):
+            if self.current >= len(self.items) or self.items[self.current].kind not in _INSTANT:
+                return
+            i, item = self.current, self.items[self.current]
+            if item.kind == "jump":
+                done = self._jumps.get(i, 0)
+                if done < item.repeat:
+                    self._jumps[i] = done + 1
+                    self.current = item.jump_to
+                else:
+                    self.current += 1
+                continue  # PX4 reports no MISSION_ITEM_REACHED for a jump
+            if item.kind == "speed":
+                self._speed = item.speed_mps  # None: back to the cruise speed
+            elif item.kind == "roi":
+                self.roi = (item.xy[0], item.xy[1], item.z)
+            elif item.kind == "roi_none":
+                self.roi, self._roi_blend = None, None
+            elif item.kind == "set_home":
+                self.home_request = (state.x_m, state.y_m, 0.0) if item.use_current else (*item.xy, item.z)
+            self.reached.append(i)
+            self.current += 1
+
+    def _peek(self, start: int):
+        """The next item that flies from `start` on, as `_walk` would find it (counters read, not changed); None
+        when the mission ends first."""
+        i, jumps = start, dict(self._jumps)
+        for _ in range(len(self.items) * (1 + sum(it.repeat for it in self.items if it.kind == "jump")) + 1):
+            if i >= len(self.items):
+                return None
+            item = self.items[i]
+            if item.kind not in _INSTANT:
+                return item
+            if item.kind == "jump" and jumps.get(i, 0) < item.repeat:
+                jumps[i] = jumps.get(i, 0) + 1
+                i = item.jump_to
+            else:
+                i += 1
+        return None
+
     # --- planning -------------------------------------------------------------------------------------
 
     def _plan(self, t, state, ref_now, landed, s):
+        entry, self._entry = self._entry, None
         here = (ref_now.x_m, ref_now.y_m, ref_now.z_m) if not landed else (state.x_m, state.y_m, max(state.z_m, 0.0))
         yaw = ref_now.yaw_rad if not landed else state.yaw_rad
-        while self.current < len(self.items) and self.items[self.current].kind == "speed":
-            self._speed = self.items[self.current].speed_mps  # None: back to the cruise speed
-            self.reached.append(self.current)
-            self.current += 1
+        self._walk(state)
         if self.current >= len(self.items):
             self._finish()
-            return Hover(*here, yaw), None
+            return self._roi_yaw(Hover(*here, yaw), t, yaw) if entry is None else \
+                self._stop_after(entry, t, s, yaw), None
         item = self.items[self.current]
         if landed and item.kind not in ("takeoff", "land", "rtl"):
             return self._climb(t, here, max(s.takeoff_alt_m, 0.5), yaw, s), None
@@ -138,26 +224,101 @@ class MissionExecutor:
             self.reached.append(self.current)
             self._finish()
             return None, "rtl"
+        if item.kind == "delay":
+            self._phase, self._until = "delay", t + item.hold_s
+            return (self._roi_yaw(Hover(*here, yaw), t, yaw) if entry is None else
+                    self._stop_after(entry, t, s, yaw)), None
         if item.kind == "land":
             if landed:
                 self.reached.append(self.current)
                 self._finish()
                 return None, None
-            xy = item.xy or here[:2]
-            self._target = (xy[0], xy[1], here[2])
-            self._phase = "approach"
-            approach = leg(here, self._target, t, self._cruise(s), s.climb_speed_mps, yaw, item.yaw_rad)
-            self._until = approach.t0 + approach.duration
-            return approach, None
-        # waypoint, loiter
-        xy = item.xy or here[:2]
-        z = here[2] if item.z is None else item.z
+            start = entry[1].exit if entry else here
+            xy = item.xy or start[:2]
+            self._target = (xy[0], xy[1], start[2])
+            path = self._leg_to(t, here, yaw, entry, self._target, item.yaw_rad, None, s)
+            self._phase, self._until = "approach", path.end_s
+            return self._roi_yaw(path, t, yaw), None
+        # waypoint, loiter, loiter_unlim
+        start = entry[1].exit if entry else here
+        xy = item.xy or start[:2]
+        z = start[2] if item.z is None else item.z
         self._target = (xy[0], xy[1], z)
         self._radius = item.radius_m if item.radius_m is not None else s.acceptance_radius_m
         self._hold = item.hold_s
-        ref = leg(here, self._target, t, self._cruise(s), s.climb_speed_mps, yaw, item.yaw_rad)
-        self._phase, self._until = "fly", ref.t0 + ref.duration
-        return ref, None
+        nxt = self._next_target(item) if item.kind == "waypoint" and item.hold_s == 0.0 else None
+        path = self._leg_to(t, here, yaw, entry, self._target, item.yaw_rad, nxt, s)
+        self._path = path
+        if isinstance(path.segments[-1], P.Corner):
+            self._phase, self._corner = "through", path.segments[-1]
+        else:
+            self._phase, self._until = "fly", path.end_s
+        return self._roi_yaw(path, t, yaw), None
+
+    def _next_target(self, item):
+        """Where the vehicle goes after this waypoint, if it may fly through it toward there; else None."""
+        if not self.fly_through:
+            return None
+        nxt = self._peek(self.current + 1)
+        if nxt is None or nxt.kind not in _THROUGH_INTO:
+            return None
+        x, y, z = self._target
+        xy = nxt.xy or (x, y)
+        return (xy[0], xy[1], z if nxt.kind == "land" or nxt.z is None else nxt.z)
+
+    def _leg_to(self, t, here, yaw, entry, target, yaw_end, nxt, s):
+        """The Path from the entry turn (or from rest `here`) to `target`: ending in a turn toward `nxt` when PX4
+        would fly through, else at rest on `target`."""
+        acc, jerk, traj_p = _limits(s)
+        cruise, climb = self._cruise(s), s.climb_speed_mps
+        if entry is not None:
+            old, corner, prev = entry
+            t0, start, v0 = old.start_of(corner), corner.exit, math.sqrt(sum(c * c for c in corner.exit_velocity))
+            segments = [corner]
+            line_t0, yaw_prev = t0 + corner.duration, old.yaw
+            prev_point = prev
+        else:
+            t0, start, v0, segments, line_t0, yaw_prev, prev_point = t, here, 0.0, [], t, None, here
+        if math.dist(start, target) < 1e-3:
+            return P.Path.of(t0, segments + [_Still(target)], P.YawBlend.between(line_t0, yaw, yaw_end))
+        u_in, _ = P._unit(start, target)
+        corner = None
+        if nxt is not None and math.dist(target, nxt) > 1e-3:
+            u_out, n_out = P._unit(target, nxt)
+            v_xy = P.corner_speed(prev_point, target, nxt, self._radius, cruise, acc, jerk, traj_p)
+            v = min(P.line_speed_limit(u_in, v_xy, climb), P.line_speed_limit(u_out, v_xy, climb))
+            d = min(self._radius, 0.45 * math.dist(start, target), 0.45 * n_out)
+            if v >= P.MIN_CORNER_SPEED_MPS and d > 0.05:
+                corner = P.Corner.plan(target, u_in, u_out, d, v)
+        vmax = P.line_speed_limit(u_in, cruise, climb)
+        if corner is not None:
+            segments += [P.Line.plan(start, corner.entry, v0, math.sqrt(sum(c * c for c in corner.exit_velocity)),
+                                     vmax, acc, jerk), corner]
+        else:
+            segments += [P.Line.plan(start, target, v0, 0.0, vmax, acc, jerk)]
+        yaw_now = yaw_prev.at(line_t0)[0] if yaw_prev is not None else yaw
+        blend = P.YawBlend.between(line_t0, yaw_now, yaw_end)
+        return P.Path.of(t0, segments, _Chained(yaw_prev, blend) if yaw_prev is not None else blend)
+
+    def _stop_after(self, entry, t, s, yaw):
+        """Hold still after an entry turn that leads nowhere now (the mission changed under it): brake on its line."""
+        old, corner, _ = entry
+        acc, jerk, _ = _limits(s)
+        v0 = math.sqrt(sum(c * c for c in corner.exit_velocity))
+        u = tuple(c / v0 for c in corner.exit_velocity)
+        brake = P.ramp_distance(v0, 0.0, acc, jerk)
+        end = tuple(p + brake * c for p, c in zip(corner.exit, u, strict=True))
+        return P.Path.of(old.start_of(corner), [corner, P.Line.plan(corner.exit, end, v0, 0.0, v0, acc, jerk)],
+                         old.yaw)
+
+    def _roi_yaw(self, ref, t, yaw):
+        """`ref` with the nose toward the ROI, if one is set; the turn toward it is begun once per ROI."""
+        if self.roi is None:
+            return ref
+        if self._roi_blend is None or self._roi_blend[0] != self.roi:
+            self._roi_blend = (self.roi, t, yaw)
+        _, t0, yaw0 = self._roi_blend
+        return P.RoiYaw(ref, self.roi, t0, yaw0)
 
     def _climb(self, t, here, alt, yaw, s):
         self._target = (here[0], here[1], alt)
@@ -175,3 +336,29 @@ class MissionExecutor:
 
     def _finish(self) -> None:
         self.complete, self._phase = True, "done"
+
+
+class _Still:
+    """A zero-length stop (the leg's target is where it starts)."""
+
+    __slots__ = ("point",)
+    duration = 0.0
+
+    def __init__(self, point):
+        self.point = tuple(point)
+
+    def at(self, t):
+        return self.point, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+
+class _Chained:
+    """The previous leg's yaw until the new blend begins, then the new one: the yaw stays continuous at the seam."""
+
+    __slots__ = ("before", "after")
+
+    def __init__(self, before, after):
+        self.before = before.after if isinstance(before, _Chained) else before  # one level is enough
+        self.after = after
+
+    def at(self, t):
+        return self.before.at(t) if t < self.after.t0 else self.after.at(t)

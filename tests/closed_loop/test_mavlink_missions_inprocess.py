@@ -217,8 +217,9 @@ def test_take_off_mission_rtl_land_and_disarm_with_every_item_reached(vehicle):
     assert reached == [0, 1, 2, 3, 4, 5], (reached, vehicle.said)
     assert M.MISSION_STATE_ACTIVE in states and M.MISSION_STATE_COMPLETE in states
     assert seqs == sorted(seqs) and seqs[-1] == 5
-    assert peak[1] == pytest.approx(5.0, abs=0.3) and peak[3] == pytest.approx(2.0, abs=0.2)  # MPC_XY_CRUISE, then
-    # the mission's DO_CHANGE_SPEED; RTL flew home, landed, and disarmed by itself
+    # Faster than DO_CHANGE_SPEED's 2 m/s before it (the 8 m leg is too short to reach MPC_XY_CRUISE's 5 m/s at
+    # PX4's MPC_ACC_HOR and MPC_JERK_AUTO), then the mission's DO_CHANGE_SPEED; RTL flew home, landed, and disarmed
+    assert 3.0 < peak[1] < 5.3 and peak[3] == pytest.approx(2.0, abs=0.2)
     pos = c.expect("LOCAL_POSITION_NED")
     assert math.hypot(pos.x, pos.y) < 0.5 and pos.z > -0.1
     assert vehicle.params.get("MPC_XY_CRUISE") == 5.0  # the mission's speed was never a parameter

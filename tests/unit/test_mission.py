@@ -236,3 +236,54 @@ def test_the_mission_numbers_are_mavlinks():
     assert len(names) >= 25
     for name in names:
         assert getattr(mission_items, name) == getattr(M, name), name
+
+
+MIS = M.MAV_FRAME_MISSION
+
+
+def test_the_items_qgc_offers_a_px4_multicopter_parse_to_what_is_flown():
+    unlim = parse_item(wire(0, M.MAV_CMD_NAV_LOITER_UNLIM, 10.0, 0.0, 4.0, p4=90.0), DEFAULT_HOME)
+    assert unlim.kind == "loiter_unlim" and unlim.xy == (pytest.approx(10.0, abs=0.01), pytest.approx(0.0, abs=0.01))
+    assert unlim.yaw_rad == pytest.approx(-math.pi / 2)
+    assert parse_item(wire(0, M.MAV_CMD_NAV_DELAY, frame=MIS, p1=3.0), DEFAULT_HOME) == MissionItem("delay", hold_s=3.0)
+    assert parse_item(wire(0, M.MAV_CMD_DO_JUMP, frame=MIS, p1=1, p2=4), DEFAULT_HOME) == \
+        MissionItem("jump", jump_to=1, repeat=4)
+    roi = parse_item(wire(0, M.MAV_CMD_DO_SET_ROI_LOCATION, 0.0, 20.0, 1.0), DEFAULT_HOME)
+    assert roi.kind == "roi" and roi.xy[1] == pytest.approx(-20.0, abs=0.01) and roi.z == 1.0
+    assert parse_item(wire(0, M.MAV_CMD_DO_SET_ROI_NONE, frame=MIS), DEFAULT_HOME) == MissionItem("roi_none")
+    assert parse_item(wire(0, M.MAV_CMD_DO_LAND_START, frame=MIS), DEFAULT_HOME) == MissionItem("land_start")
+    assert parse_item(wire(0, M.MAV_CMD_DO_SET_HOME, frame=MIS, p1=1), DEFAULT_HOME) == \
+        MissionItem("set_home", use_current=True)
+    there = parse_item(wire(0, M.MAV_CMD_DO_SET_HOME, -5.0, 0.0, DEFAULT_HOME.alt_m + 1.0), DEFAULT_HOME)
+    assert there.xy[0] == pytest.approx(-5.0, abs=0.01) and there.z == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("item, result, words", [
+    (wire(0, M.MAV_CMD_NAV_LOITER_TURNS, p1=2), M.MAV_MISSION_UNSUPPORTED, "NAV_LOITER_TURNS"),  # as PX4
+    (wire(0, M.MAV_CMD_CONDITION_YAW, frame=MIS, p1=90), M.MAV_MISSION_UNSUPPORTED, "CONDITION_YAW"),  # as PX4
+    (wire(0, M.MAV_CMD_NAV_DELAY, frame=MIS, p1=math.nan), M.MAV_MISSION_INVALID_PARAM1, "delay"),
+    (wire(0, M.MAV_CMD_DO_JUMP, frame=MIS, p1=-1, p2=1), M.MAV_MISSION_INVALID_PARAM1, "DO_JUMP target"),
+    (wire(0, M.MAV_CMD_DO_JUMP, frame=MIS, p1=1, p2=70000), M.MAV_MISSION_INVALID_PARAM2, "repeat count"),
+    (wire(0, M.MAV_CMD_DO_SET_HOME, z=math.nan), M.MAV_MISSION_INVALID_PARAM7, "altitude"),
+    (WireItem(0, REL, M.MAV_CMD_DO_SET_HOME, 0, 1, 0, 0, 0, 0, 95 * 10**7, 0, 5.0), M.MAV_MISSION_INVALID_PARAM5_X,
+     "latitude"),
+])
+def test_bad_new_items_are_rejected_with_why(item, result, words):
+    r = parse_item(item, DEFAULT_HOME)
+    assert isinstance(r, Rejection) and r.result == result and words in r.reason, r
+
+
+def test_jumps_are_checked_on_the_whole_mission():
+    wp = wire(0, M.MAV_CMD_NAV_WAYPOINT, 5.0, 0.0, 3.0)
+    jump = lambda to, n=1: wire(0, M.MAV_CMD_DO_JUMP, frame=MIS, p1=to, p2=n)  # noqa: E731
+    speed = wire(0, M.MAV_CMD_DO_CHANGE_SPEED, frame=MIS, p2=2.0)
+    ok, refused = parse_mission([wp, speed, jump(0)], DEFAULT_HOME)
+    assert refused is None and ok[2].jump_to == 0
+    _, refused = parse_mission([wp, jump(5)], DEFAULT_HOME)
+    assert refused.result == M.MAV_MISSION_INVALID_PARAM1 and "has 2 items" in refused.reason
+    _, refused = parse_mission([wp, speed, jump(1)], DEFAULT_HOME)  # back to the speed item: nothing flies
+    assert refused.result == M.MAV_MISSION_INVALID and "loops" in refused.reason
+    _, refused = parse_mission([wp, jump(2), jump(1)], DEFAULT_HOME)  # two jumps to each other
+    assert refused.result == M.MAV_MISSION_INVALID
+    ok, refused = parse_mission([wp, jump(1, 0)], DEFAULT_HOME)  # repeat 0: it never jumps, so no loop
+    assert refused is None
