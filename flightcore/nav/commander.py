@@ -27,9 +27,11 @@ from typing import NamedTuple
 from flightcore.control.trajectories import Hover, Transition
 from flightcore.nav import failsafes
 from flightcore.nav.battery import Battery
+from flightcore.nav.follow import FollowTarget, TargetFix, TargetTrack, follow_settings
 from flightcore.nav.mission_executor import MissionExecutor
 from flightcore.nav.offboard import offboard_reference
 from flightcore.nav.settings import FlightSettings
+from flightcore.nav.sticks import CENTRED, PositionSticks, Sticks, stick_limits
 from flightmath.airframe import Airframe
 from flightmath.state import MeasuredState
 from flightproto.modes import PX4_NAMES, Mode
@@ -167,6 +169,10 @@ def _set_mode(s: Status, r: SetMode, c: Conditions) -> Decision:
         if not c.offboard_ok:
             return Decision(s, False, f"mode {name} refused: no offboard setpoints streaming")
         return Decision(replace(s, mode=m), True, f"mode {name}", "offboard")
+    if m is Mode.AUTO_FOLLOW_TARGET:  # PX4's follow-target flight task flies from the air (take off first)
+        if not s.armed or s.landed:
+            return Decision(s, False, f"mode {name} refused: not flying (take off first)")
+        return Decision(replace(s, mode=m), True, f"mode {name}", "follow")
     return Decision(s, False, f"mode {name} refused: not flown by this vehicle")
 
 
@@ -246,6 +252,12 @@ class Commander:
         self._still_since: float | None = None
         self._landed_at: float | None = None
         self._pending: list = list(self.start_requests)
+        self.sticks: Sticks | None = None  # the latest MANUAL_CONTROL (flightcore.nav.sticks); None: none heard
+        self._sticks_heard_s: float | None = None
+        self._pos_sticks: PositionSticks | None = None  # POSCTL flying the sticks (made at the first update)
+        self.target = TargetTrack()  # FOLLOW_TARGET's fixes (flightcore.nav.follow)
+        self._follow: FollowTarget | None = None
+        self._target_said: bool | None = None  # in AUTO.FOLLOW_TARGET: whether "target …" was said valid
 
     @property
     def armed(self) -> bool:
@@ -267,6 +279,8 @@ class Commander:
         was_armed = self.status.armed
         d = decide(self.status, request, self.conditions)
         if d.accepted:
+            if d.status.armed and not was_armed and (self._manual_silent_s() or 0.0) > self.settings.rc_loss_s:
+                self._sticks_heard_s = self.sticks = None  # lost at arming: optional until heard again (PX4)
             if d.status.armed and not was_armed and self.status.landed:
                 s = self._state
                 self.home = (s.x_m, s.y_m, max(s.z_m, 0.0))
@@ -290,6 +304,19 @@ class Commander:
         self.conditions = replace(self.conditions, offboard_ok=True)
         if self.status.mode is Mode.OFFBOARD:
             self._act("offboard", None)
+
+    def manual(self, sticks: Sticks, t_s: float) -> None:
+        """A MANUAL_CONTROL (checked by flightcore.io.mavlink.manual) heard at simulated time t_s: POSCTL flies it
+        from the next update; its silence is the manual control loss failsafe's."""
+        self.sticks, self._sticks_heard_s = sticks, t_s
+
+    def _manual_silent_s(self) -> float | None:
+        return None if self._sticks_heard_s is None else self._t - self._sticks_heard_s
+
+    def follow_target(self, fix: TargetFix) -> None:
+        """A FOLLOW_TARGET (checked by flightcore.io.mavlink.manual), in NWU from home: the target estimate takes
+        it whatever the mode (AUTO.FOLLOW_TARGET flies it)."""
+        self.target.take(fix, self.settings.follow_responsiveness)
 
     def offboard_lost(self) -> None:
         """The offboard stream has ended: OFFBOARD cannot be entered until setpoints stream again."""
@@ -333,6 +360,10 @@ class Commander:
         self._detect(t_s, state)
         if self.status.mode is Mode.AUTO_MISSION and self.status.armed:
             self._fly_mission(t_s, state)
+        elif self.status.mode is Mode.POSCTL and self.sticks is not None and self.status.armed:
+            self._fly_sticks(t_s, dt, state)
+        elif self.status.mode is Mode.AUTO_FOLLOW_TARGET and self._follow is not None and self.status.armed:
+            self._fly_follow(t_s, dt, state)
         self.battery.drain_s = self.settings.battery_drain_s
         self.battery.drain(dt, commands, self.status.armed)
         self._watch(t_s, state)
@@ -348,7 +379,9 @@ class Commander:
             battery_remaining=b.remaining, battery_percent=b.percent,
             from_home_m=math.hypot(s.x_m - hx, s.y_m - hy), above_home_m=s.z_m - hz,
             gcs_silent_s=None if self.gcs_heard_s is None else t - self.gcs_heard_s,
-            offboard_silent_s=None if self._offboard_heard_s is None else t - self._offboard_heard_s)
+            offboard_silent_s=None if self._offboard_heard_s is None else t - self._offboard_heard_s,
+            manual_silent_s=self._manual_silent_s(),
+            manual_excepted=failsafes.manual_loss_excepted(st.mode, self.settings.rc_loss_except))
         self.failsafes, outcomes = failsafes.evaluate(facts, self.settings, self.failsafes)
         for o in outcomes:
             if o.ends_offboard:
@@ -360,6 +393,26 @@ class Commander:
                     text = f"{o.what}refused ({d.reason})"
             if o.say:
                 self._say(text, o.severity)
+
+    def _fly_sticks(self, t: float, dt: float, s: MeasuredState) -> None:
+        """POSCTL with sticks (flightcore.nav.sticks): the last sticks until COM_RC_LOSS_T, then centred (PX4's
+        Sticks on a lost signal); on the ground the roll/pitch sticks wait for the take-off."""
+        if self._pos_sticks is None:  # from where the reference is: no jump
+            r = self.reference.at(t)
+            self._pos_sticks = PositionSticks((r.x_m, r.y_m, r.z_m), (r.vx_mps, r.vy_mps, r.vz_mps), r.yaw_rad)
+        silent = self._manual_silent_s()
+        sticks = self.sticks if silent is not None and silent <= self.settings.rc_loss_s else CENTRED
+        if self.status.landed:
+            sticks = sticks._replace(pitch=0.0, roll=0.0)
+        self.reference = self._pos_sticks.step(t, dt, sticks, (s.x_m, s.y_m, s.z_m), stick_limits(self.settings))
+
+    def _fly_follow(self, t: float, dt: float, s: MeasuredState) -> None:
+        valid = self.target.valid(t)
+        if valid is not self._target_said:
+            self._say("follow target: following" if valid else "follow target: no target (none for 3 s): holding",
+                      Severity.INFO if valid else Severity.WARNING)
+            self._target_said = valid
+        self.reference = self._follow.step(t, dt, (s.x_m, s.y_m, s.z_m), s.yaw_rad, follow_settings(self.settings))
 
     def _fly_mission(self, t: float, state: MeasuredState) -> None:
         was_complete = self.mission.complete
@@ -400,9 +453,14 @@ class Commander:
     def _act(self, action: str | None, request) -> None:
         st = self.settings
         (x, y, z), yaw = self._here()
+        if action not in ("speed", "home"):  # what the mode flies changes: sticks and follow start again
+            self._pos_sticks = None
+            self._follow = None if action != "follow" else self._follow
         if action == "takeoff":
             alt = getattr(request, "altitude_m", None) or st.takeoff_alt_m
             self.reference = Transition.at_speed((x, y, z), (x, y, alt), self._t, st.climb_speed_mps, yaw)
+        elif action == "follow":
+            self._follow, self._target_said = FollowTarget(self.target, (x, y, z), yaw, self.home[2]), None
         elif action == "hold":
             self.reference = Hover(x, y, z, yaw)
         elif action == "mission":

@@ -13,6 +13,10 @@ The rows (the code below is the table; this is how it reads):
 - battery low: charge ≤ BAT_LOW_THR in flight → return; once per clock.
 - data link lost: no GCS heartbeat for COM_DL_LOSS_T, once one was heard → NAV_DLL_ACT (1 hold, 2 return,
   3 land, 0 only announce); on the ground only announced; again after "data link regained".
+- manual control lost: no MANUAL_CONTROL for COM_RC_LOSS_T, once sticks were heard (since arming, as PX4's
+  _manual_control_lost_at_arming) → NAV_RCL_ACT (1 hold, 2 return, 3 land; 5, 6 only announced); in flight and
+  not in a mode COM_RCL_EXCEPT excepts (PX4's commander/failsafe/failsafe.cpp); again after "manual control
+  regained".
 - offboard lost: no offboard setpoint for COM_OF_LOSS_T ends the stream; in OFFBOARD → COM_OBL_RC_ACT (0 hold,
   1 return, 2 land, 3 only announce), elsewhere silently; again at the next stream.
 - geofence: beyond GF_MAX_HOR_DIST from home or GF_MAX_VER_DIST above it (0: no limit) in flight → GF_ACTION
@@ -45,6 +49,8 @@ class Facts:
     above_home_m: float
     gcs_silent_s: float | None  # since the last GCS heartbeat; None: no GCS heard yet
     offboard_silent_s: float | None  # since the last offboard setpoint; None: no stream
+    manual_silent_s: float | None = None  # since the last MANUAL_CONTROL; None: no sticks heard (since arming)
+    manual_excepted: bool = False  # the mode flown is one COM_RCL_EXCEPT excepts from the manual control loss
 
 
 class Idle(Enum):
@@ -99,6 +105,11 @@ FAILSAFES: tuple[Failsafe, ...] = (
     Failsafe("data link lost", lambda f, s: f.gcs_silent_s is not None and f.gcs_silent_s > s.data_link_loss_s,
              "NAV_DLL_ACT", {1: HOLD, 2: RETURN, 3: LAND}, "data link lost: failsafe, ", _flying, Idle.ANNOUNCE,
              Clear.WHEN_CONDITION_CLEARS, recovered="data link regained"),
+    Failsafe("manual control lost",
+             lambda f, s: f.manual_silent_s is not None and f.manual_silent_s > s.rc_loss_s,
+             "NAV_RCL_ACT", {1: HOLD, 2: RETURN, 3: LAND}, "manual control lost: failsafe, ",
+             lambda f: f.flying and not f.manual_excepted, Idle.WAIT, Clear.WHEN_CONDITION_CLEARS,
+             recovered="manual control regained"),
     Failsafe("offboard lost",
              lambda f, s: f.offboard_silent_s is not None and f.offboard_silent_s > s.offboard_loss_s,
              "COM_OBL_RC_ACT", {0: HOLD, 1: RETURN, 2: LAND}, "offboard setpoints lost: failsafe, ",
@@ -107,6 +118,18 @@ FAILSAFES: tuple[Failsafe, ...] = (
              Idle.WAIT, Clear.WHEN_CONDITION_CLEARS),
 )
 BY_NAME = {row.name: row for row in FAILSAFES}
+
+# COM_RCL_EXCEPT's bits and the modes each excepts (PX4's Failsafe::isFailsafeIgnored; "auto modes" are Hold,
+# Takeoff, Land, RTL, Follow Target, Orbit).
+_RCL_EXCEPT_BITS = ((1, (Mode.AUTO_MISSION,)),
+                    (2, (Mode.AUTO_LOITER, Mode.AUTO_TAKEOFF, Mode.AUTO_LAND, Mode.AUTO_RTL,
+                         Mode.AUTO_FOLLOW_TARGET, Mode.ORBIT)),
+                    (4, (Mode.OFFBOARD,)))
+
+
+def manual_loss_excepted(mode: Mode, mask: int) -> bool:
+    """Does COM_RCL_EXCEPT = `mask` except `mode` from the manual control loss failsafe?"""
+    return any(int(mask) & bit and mode in modes for bit, modes in _RCL_EXCEPT_BITS)
 
 
 @dataclass(frozen=True, slots=True)

@@ -35,6 +35,33 @@ class FlightSettings:
     battery_low: float = _param("BAT_LOW_THR", 0.15)  # share of the charge
     battery_critical: float = _param("BAT_CRIT_THR", 0.07)
     battery_drain_s: float = _param("SIM_BAT_DRAIN", 600.0)  # the simulated battery, drained at hover
+    # Manual control (flightcore.nav.sticks) and its loss (the "manual control lost" failsafe row).
+    rc_loss_s: float = _param("COM_RC_LOSS_T", 0.5)
+    rc_loss_action: int = _param("NAV_RCL_ACT", 2)  # 1 hold, 2 return, 3 land
+    rc_loss_except: int = _param("COM_RCL_EXCEPT", 0)  # bits: 0 mission, 1 auto modes, 2 offboard
+    rc_in_mode: int = _param("COM_RC_IN_MODE", 3)  # 4: stick input ignored
+    vel_manual_mps: float = _param("MPC_VEL_MANUAL", 10.0)
+    acc_hor_mps2: float = _param("MPC_ACC_HOR", 3.0)
+    jerk_max_mps3: float = _param("MPC_JERK_MAX", 8.0)
+    tilt_max_air_deg: float = _param("MPC_TILTMAX_AIR", 45.0)
+    man_tilt_max_deg: float = _param("MPC_MAN_TILT_MAX", 35.0)
+    hold_dz: float = _param("MPC_HOLD_DZ", 0.1)
+    xy_man_expo: float = _param("MPC_XY_MAN_EXPO", 0.6)
+    z_man_expo: float = _param("MPC_Z_MAN_EXPO", 0.6)
+    yaw_expo: float = _param("MPC_YAW_EXPO", 0.6)
+    z_vel_up_mps: float = _param("MPC_Z_VEL_MAX_UP", 3.0)
+    z_vel_down_mps: float = _param("MPC_Z_VEL_MAX_DN", 1.5)
+    acc_up_mps2: float = _param("MPC_ACC_UP_MAX", 4.0)
+    acc_down_mps2: float = _param("MPC_ACC_DOWN_MAX", 3.0)
+    man_yaw_max_dps: float = _param("MPC_MAN_Y_MAX", 150.0)
+    man_yaw_tau_s: float = _param("MPC_MAN_Y_TAU", 0.08)
+    # Follow-me (flightcore.nav.follow).
+    follow_height_m: float = _param("FLW_TGT_HT", 8.0)
+    follow_distance_m: float = _param("FLW_TGT_DST", 8.0)
+    follow_angle_deg: float = _param("FLW_TGT_FA", 180.0)
+    follow_responsiveness: float = _param("FLW_TGT_RS", 0.1)
+    follow_altitude_mode: int = _param("FLW_TGT_ALT_M", 0)
+    follow_max_vel_mps: float = _param("FLW_TGT_MAX_VEL", 5.0)
 
     @classmethod
     def from_params(cls, get: Callable[[str], float]) -> FlightSettings:

@@ -159,6 +159,34 @@ def _declare(g: GainSet) -> tuple[ParamDef, ...]:
         _real("BAT_LOW_THR", 0.15, 0.05, 0.5, "", "battery share that triggers the low-battery return"),
         _real("SIM_BAT_DRAIN", 600.0, 5.0, 86400.0, "s", "simulated battery: seconds to drain at hover"),
         _real("BAT_CRIT_THR", 0.07, 0.02, 0.4, "", "battery share that triggers the critical landing"),
+        # Manual control (MANUAL_CONTROL sticks, flightcore.nav.sticks) and its loss; PX4's names and defaults.
+        _real("COM_RC_LOSS_T", 0.5, 0.0, 35.0, "s", "manual control (sticks) silent this long is lost"),
+        _int("NAV_RCL_ACT", 2, 1, 6, "manual control loss action: 1 hold, 2 return, 3 land (5, 6: only announced)"),
+        _int("COM_RCL_EXCEPT", 0, 0, 31, "modes without the manual control loss failsafe: bit 0 mission, "
+             "1 auto modes, 2 offboard"),
+        _int("COM_RC_IN_MODE", 3, 0, 6, "stick input: MANUAL_CONTROL flown unless 4 (stick input ignored) "
+             "or 0 (RC only: there is no RC here)"),
+        _real("MPC_VEL_MANUAL", 10.0, 1.0, 20.0, "m/s", "POSCTL: horizontal speed at full stick"),
+        _real("MPC_ACC_HOR", 3.0, 2.0, 15.0, "m/s²", "POSCTL: horizontal acceleration"),
+        _real("MPC_JERK_MAX", 8.0, 0.5, 500.0, "m/s³", "POSCTL: horizontal jerk limit"),
+        _real("MPC_MAN_TILT_MAX", 35.0, 1.0, 90.0, "deg", "ALTCTL/STABILIZED: tilt at full stick"),
+        _real("MPC_HOLD_DZ", 0.1, 0.0, 1.0, "", "stick dead zone"),
+        _real("MPC_XY_MAN_EXPO", 0.6, 0.0, 1.0, "", "roll/pitch stick expo"),
+        _real("MPC_Z_MAN_EXPO", 0.6, 0.0, 1.0, "", "throttle stick expo"),
+        _real("MPC_YAW_EXPO", 0.6, 0.0, 1.0, "", "yaw stick expo"),
+        _real("MPC_ACC_UP_MAX", 4.0, 2.0, 15.0, "m/s²", "largest upward acceleration"),
+        _real("MPC_ACC_DOWN_MAX", 3.0, 2.0, 15.0, "m/s²", "largest downward acceleration"),
+        _real("MPC_MAN_Y_MAX", 150.0, 0.0, 400.0, "deg/s", "yaw rate at full stick"),
+        _real("MPC_MAN_Y_TAU", 0.08, 0.0, 5.0, "s", "yaw stick filter time constant"),
+        # Follow-me (FOLLOW_TARGET, AUTO.FOLLOW_TARGET: flightcore.nav.follow); PX4's names, ranges and defaults.
+        _real("FLW_TGT_HT", 8.0, 8.0, 1000.0, "m", "follow height above home (or the target, FLW_TGT_ALT_M 2)"),
+        _real("FLW_TGT_DST", 8.0, 1.0, 1000.0, "m", "follow distance from the target"),
+        _real("FLW_TGT_FA", 180.0, -180.0, 180.0, "deg", "follow angle from the target's course, clockwise "
+              "(0 front, 90 right, 180 behind)"),
+        _real("FLW_TGT_RS", 0.1, 0.0, 1.0, "", "target estimate: lower follows new fixes more closely"),
+        _int("FLW_TGT_ALT_M", 0, 0, 2, "follow altitude: 0 above home, 1 above the terrain (flat here), "
+             "2 above the target"),
+        _real("FLW_TGT_MAX_VEL", 5.0, 0.0, 20.0, "m/s", "largest tangential speed around the target"),
         # Ours: PX4 has no in-air take-over today (flightcore.nav.commander says what it once had).
         _int("COM_TAKEOVER_ACT", 0, 0, 1, "a core that starts with the vehicle flying takes it over, then: "
              "0 holds, 1 lands"),

@@ -13,6 +13,7 @@ the links heard (a GCS heartbeat, an offboard setpoint, a command) and sends wha
     commands.py    {MAV_CMD: handler} → commander requests, COMMAND_ACK
     parameters.py  PARAM_REQUEST_LIST / _READ / PARAM_SET
     missions.py    the mission transfer protocol, MISSION_SET_CURRENT, MISSION_ITEM_REACHED / _CURRENT
+    manual.py      MANUAL_CONTROL (sticks), FOLLOW_TARGET → the commander
     setpoints.py   SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET → offboard setpoints
     streams.py     rates and the telemetry messages; requested.py those sent only when asked for
     link.py        framing, who may speak, UDP; peers.py the peers each link serves
@@ -32,6 +33,7 @@ from flightcore.io.loop import FACE_DIVISOR
 from flightcore.io.mavlink import ftp
 from flightcore.io.mavlink.commands import Commands
 from flightcore.io.mavlink.link import Link, UdpLink
+from flightcore.io.mavlink.manual import PilotInputs
 from flightcore.io.mavlink.missions import Missions
 from flightcore.io.mavlink.parameters import Parameters
 from flightcore.io.mavlink.router import Router, Target
@@ -100,6 +102,10 @@ class MavlinkFace:
         self.commands = Commands(c, home, lambda: params.get("MIS_TAKEOFF_ALT"), lambda: self.record,
                                  self.streams, self.missions, self.broadcast, self.statustext)
         r.add("HEARTBEAT", self._heartbeat, Target.NONE)
+        self.pilot = pilot = PilotInputs(self.sysid, c, home, lambda: self._t_us,
+                                         lambda: int(params.get("COM_RC_IN_MODE")), self.statustext)
+        r.add("MANUAL_CONTROL", pilot.manual_control, Target.NONE)  # its `target` is checked there, as PX4 does
+        r.add("FOLLOW_TARGET", pilot.follow_target, Target.NONE)  # addressed to no one
         r.add(("COMMAND_LONG", "COMMAND_INT"), self.commands.handle)
         r.add(("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"), self.setpoints.handle)
         r.add("SET_ATTITUDE_TARGET", self.setpoints.handle_attitude)
