@@ -11,6 +11,10 @@ line 0 is home and is not uploaded. A `QGC WPL 120` file (old QGroundControl) ha
 lines are items. Writing a WPL file puts home (or zeros when unknown) back on line 0, so ArduPilot tools read
 it as they expect.
 
+A `.plan` file's geoFence (polygons and circles, each an inclusion or an exclusion, and a breach return point)
+and rallyPoints become FENCE and RALLY lists (`Mission.fence`, `Mission.rally`) of MISSION_ITEM_INT fields, as
+QGroundControl uploads them with mission_type FENCE / RALLY.
+
 A `.plan` file's mission.items are SimpleItems (command, frame, params[7], autoContinue); ComplexItems
 (surveys, corridor scans, structure scans) are refused with their names, since flying them would need
 QGroundControl's pattern generator. DO_JUMP's param1 is a doJumpId there and becomes the target's seq.
@@ -77,6 +81,8 @@ class Mission:
     home: tuple[float, float, float] | None = None  # latitude, longitude (degrees), altitude AMSL (m)
     source: str = ""
     notes: list[str] = field(default_factory=list)  # what reading the file changed or dropped
+    fence: list[MissionItem] = field(default_factory=list)  # the .plan's geoFence as FENCE items (mission_type 1)
+    rally: list[MissionItem] = field(default_factory=list)  # its rallyPoints as RALLY items (mission_type 2)
 
 
 def x_y_as_float(frame: int, x: int, y: int) -> tuple[float, float]:
@@ -240,7 +246,125 @@ def parse_plan(text: str, source: str = "<plan>") -> Mission:
         if seq is None:
             raise ValueError(f"{where}: DO_JUMP to doJumpId {target:g}: no item has that doJumpId")
         items[index] = replace(items[index], param1=float(seq))
-    return Mission(_counted(items, f"{source}: mission.items"), home, source)
+    fence = _geofence(doc.get("geoFence"), source)
+    rally = _rally_points(doc.get("rallyPoints"), source)
+    return Mission(_counted(items, f"{source}: mission.items"), home, source, fence=fence, rally=rally)
+
+
+# --- geoFence and rallyPoints: QGroundControl's GeoFenceController / RallyPointController JSON ----------------
+# geoFence {"version": 2, "polygons": [{"version": 1, "inclusion": bool, "polygon": [[lat, lon], …]}],
+#           "circles": [{"version": 1, "inclusion": bool, "circle": {"center": [lat, lon], "radius": m}}],
+#           "breachReturn": [lat, lon, alt] (optional)}
+# rallyPoints {"version": 2, "points": [[lat, lon, alt above home], …]}
+# As QGroundControl's GeoFenceManager / RallyPointManager upload them: one item per polygon vertex, param1 the
+# polygon's vertex count; a circle's param1 its radius; the breach return point and rally points with altitude.
+
+FENCE_FRAME = M.MAV_FRAME_GLOBAL_INT  # a fence has no altitude; QGroundControl sends it in a global frame
+RALLY_FRAME = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT  # QGroundControl's rally altitudes are above home
+FENCE_VERSION, RALLY_VERSION = 2, 2
+
+
+def _point(v, where: str, n: int) -> tuple[float, ...]:
+    """[lat, lon] (n = 2) or [lat, lon, alt] (n = 3), range-checked."""
+    if not isinstance(v, list) or len(v) != n:
+        raise ValueError(f"{where}: expected [latitude, longitude{', altitude' if n == 3 else ''}], got {v!r}")
+    p = tuple(_number(x, f"{where}[{k}]") for k, x in enumerate(v))
+    _x_y(M.MAV_FRAME_GLOBAL, p[0], p[1], lambda name: f"{where}[{int(name[-1]) - 5}]")
+    if n == 3 and not math.isfinite(p[2]):
+        raise ValueError(f"{where}[2]: expected a finite altitude, got {p[2]}")
+    return p
+
+
+def _section(doc, name: str, version: int, source: str):
+    if doc is None:
+        return None
+    where = f"{source}: {name}"
+    if not isinstance(doc, dict):
+        raise ValueError(f"{where}: expected an object, got {_kind(doc)}")
+    if doc.get("version") != version or isinstance(doc.get("version"), bool):
+        raise ValueError(f"{where}: version {doc.get('version')!r} is not supported (only {version})")
+    return where
+
+
+def _inclusion(entry: dict, where: str) -> bool:
+    inc = entry.get("inclusion", True)
+    if not isinstance(inc, bool):
+        raise ValueError(f"{where}.inclusion: expected true or false, got {inc!r}")
+    return inc
+
+
+def _geofence(doc, source: str) -> list[MissionItem]:
+    where = _section(doc, "geoFence", FENCE_VERSION, source)
+    if where is None:
+        return []
+    out: list[MissionItem] = []
+    polygons, circles = doc.get("polygons", []), doc.get("circles", [])
+    for key, entries in (("polygons", polygons), ("circles", circles)):
+        if not isinstance(entries, list):
+            raise ValueError(f"{where}.{key}: expected a list, got {_kind(entries)}")
+    for i, poly in enumerate(polygons):
+        at = f"{where}.polygons[{i}]"
+        if not isinstance(poly, dict):
+            raise ValueError(f"{at}: expected an object, got {_kind(poly)}")
+        cmd = M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION if _inclusion(poly, at) else \
+            M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+        vertices = _key(poly, "polygon", at)
+        if not isinstance(vertices, list):
+            raise ValueError(f"{at}.polygon: expected a list of [latitude, longitude], got {_kind(vertices)}")
+        for k, v in enumerate(vertices):  # too few vertices, or crossing edges, are the vehicle's to refuse
+            lat, lon = _point(v, f"{at}.polygon[{k}]", 2)
+            out.append(MissionItem(cmd, FENCE_FRAME, float(len(vertices)), x=round(lat * 1e7), y=round(lon * 1e7)))
+    for i, circ in enumerate(circles):
+        at = f"{where}.circles[{i}]"
+        if not isinstance(circ, dict):
+            raise ValueError(f"{at}: expected an object, got {_kind(circ)}")
+        cmd = M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION if _inclusion(circ, at) else M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+        c = _key(circ, "circle", at)
+        if not isinstance(c, dict):
+            raise ValueError(f"{at}.circle: expected an object, got {_kind(c)}")
+        lat, lon = _point(_key(c, "center", f"{at}.circle"), f"{at}.circle.center", 2)
+        radius = _number(_key(c, "radius", f"{at}.circle"), f"{at}.circle.radius")
+        if not math.isfinite(radius):
+            raise ValueError(f"{at}.circle.radius: expected a finite radius, got {radius}")
+        out.append(MissionItem(cmd, FENCE_FRAME, radius, x=round(lat * 1e7), y=round(lon * 1e7)))
+    if doc.get("breachReturn") is not None:
+        lat, lon, alt = _point(doc["breachReturn"], f"{where}.breachReturn", 3)
+        out.append(MissionItem(M.MAV_CMD_NAV_FENCE_RETURN_POINT, RALLY_FRAME, x=round(lat * 1e7),
+                               y=round(lon * 1e7), z=alt))
+    return _counted(out, f"{where}")
+
+
+def _rally_points(doc, source: str) -> list[MissionItem]:
+    where = _section(doc, "rallyPoints", RALLY_VERSION, source)
+    if where is None:
+        return []
+    points = doc.get("points", [])
+    if not isinstance(points, list):
+        raise ValueError(f"{where}.points: expected a list, got {_kind(points)}")
+    out = []
+    for i, p in enumerate(points):
+        lat, lon, alt = _point(p, f"{where}.points[{i}]", 3)
+        out.append(MissionItem(M.MAV_CMD_NAV_RALLY_POINT, RALLY_FRAME, x=round(lat * 1e7), y=round(lon * 1e7), z=alt))
+    return _counted(out, f"{where}.points")
+
+
+def fence_areas(items: list[MissionItem]) -> list[tuple]:
+    """FENCE items back as areas: ("polygon", inclusion, [(lat, lon), …]) and ("circle", inclusion, (lat, lon),
+    radius_m), consecutive vertices of one command grouped by their param1 count (as PX4's geofence reads them)."""
+    out, i = [], 0
+    while i < len(items):
+        it = items[i]
+        lat, lon = it.x / 1e7, it.y / 1e7
+        if it.command in (M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION):
+            n = max(int(it.param1), 1)
+            group = [(v.x / 1e7, v.y / 1e7) for v in items[i:i + n] if v.command == it.command]
+            out.append(("polygon", it.command == M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, group))
+            i += len(group)
+            continue
+        if it.command in (M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION):
+            out.append(("circle", it.command == M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, (lat, lon), it.param1))
+        i += 1
+    return out
 
 
 def _counted(items: list, where: str) -> list:
@@ -276,9 +400,20 @@ def format_plan(mission: Mission) -> str:
         entry = {"type": "SimpleItem", "autoContinue": it.autocontinue, "command": it.command,
                  "doJumpId": seq_to_id[i], "frame": it.frame, "params": [num(p) for p in params]}
         items.append(entry)
+    polygons, circles = [], []
+    for area in fence_areas(mission.fence):
+        if area[0] == "polygon":
+            polygons.append({"inclusion": area[1], "polygon": [list(v) for v in area[2]], "version": 1})
+        else:
+            circles.append({"circle": {"center": list(area[2]), "radius": area[3]}, "inclusion": area[1],
+                            "version": 1})
+    fence_doc = {"circles": circles, "polygons": polygons, "version": FENCE_VERSION}
+    ret = [it for it in mission.fence if it.command == M.MAV_CMD_NAV_FENCE_RETURN_POINT]
+    if ret:
+        fence_doc["breachReturn"] = [ret[0].x / 1e7, ret[0].y / 1e7, ret[0].z]
     doc = {"fileType": "Plan", "groundStation": "flightstack", "version": PLAN_VERSION,
-           "geoFence": {"circles": [], "polygons": [], "version": 2},
-           "rallyPoints": {"points": [], "version": 2},
+           "geoFence": fence_doc,
+           "rallyPoints": {"points": [[r.x / 1e7, r.y / 1e7, r.z] for r in mission.rally], "version": RALLY_VERSION},
            "mission": {"version": MISSION_VERSION, "firmwareType": M.MAV_AUTOPILOT_PX4,
                        "vehicleType": M.MAV_TYPE_QUADROTOR, "cruiseSpeed": 15, "hoverSpeed": 5,
                        "globalPlanAltitudeMode": 1,

@@ -315,3 +315,56 @@ def test_any_field_of_a_wpl_line_is_read_or_refused_by_line(line, field, value):
         planfile.parse(wpl_line(line, "\t".join(fields)), "fuzz.txt")
     except ValueError as e:
         assert str(e).startswith("fuzz.txt: ") and "cannot be read as a mission" not in str(e), str(e)
+
+
+# As QGroundControl's GeoFenceController / RallyPointController save them (docs: QGC dev guide, "Plan File Format").
+FENCE_DOC = {
+    "version": 2,
+    "polygons": [
+        {"inclusion": True, "version": 1,
+         "polygon": [[47.3990, 8.5440], [47.3990, 8.5470], [47.3965, 8.5470], [47.3965, 8.5440]]},
+        {"inclusion": False, "version": 1, "polygon": [[47.3978, 8.5450], [47.3978, 8.5455], [47.3975, 8.5452]]},
+    ],
+    "circles": [{"circle": {"center": [47.3977, 8.5456], "radius": 120.5}, "inclusion": True, "version": 1},
+                {"circle": {"center": [47.3980, 8.5460], "radius": 5.0}, "inclusion": False, "version": 1}],
+    "breachReturn": [47.3977, 8.5450, 15.0],
+}
+RALLY_DOC = {"version": 2, "points": [[47.3982, 8.5452, 20.0], [47.3970, 8.5462, 30.0]]}
+
+
+def test_geofence_and_rally_points_read_as_fence_and_rally_items():
+    m = planfile.parse_plan(json.dumps({**PLAN, "geoFence": FENCE_DOC, "rallyPoints": RALLY_DOC}))
+    inc, exc = M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+    assert [(it.command, it.param1) for it in m.fence] == [(inc, 4.0)] * 4 + [(exc, 3.0)] * 3 + [
+        (M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, 120.5), (M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, 5.0),
+        (M.MAV_CMD_NAV_FENCE_RETURN_POINT, 0.0)]
+    assert (m.fence[0].x, m.fence[0].y, m.fence[0].frame) == (473990000, 85440000, M.MAV_FRAME_GLOBAL_INT)
+    assert m.fence[-1].z == 15.0
+    assert [(r.command, r.x, r.y, r.z, r.frame) for r in m.rally] == [
+        (M.MAV_CMD_NAV_RALLY_POINT, 473982000, 85452000, 20.0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT),
+        (M.MAV_CMD_NAV_RALLY_POINT, 473970000, 85462000, 30.0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)]
+    areas = planfile.fence_areas(m.fence)
+    assert [a[:2] for a in areas] == [("polygon", True), ("polygon", False), ("circle", True), ("circle", False)]
+    assert areas[2][2:] == ((47.3977, 8.5456), 120.5)
+    again = planfile.parse_plan(planfile.format_plan(m))  # written back as QGroundControl writes them
+    assert again.fence == m.fence and again.rally == m.rally
+    assert planfile.parse_plan(json.dumps(PLAN)).fence == [] and planfile.parse_plan(json.dumps(PLAN)).rally == []
+
+
+@pytest.mark.parametrize("section, change, expected", [
+    ("geoFence", {"version": 1}, "geoFence: version 1 is not supported"),
+    ("geoFence", {"polygons": {}}, "geoFence.polygons: expected a list"),
+    ("geoFence", {"polygons": [{"inclusion": "yes", "polygon": []}]}, "polygons[0].inclusion: expected true"),
+    ("geoFence", {"polygons": [{"polygon": [[95.0, 8.0]]}]}, "polygons[0].polygon[0][0]: latitude 95.0"),
+    ("geoFence", {"circles": [{"circle": {"center": [47.0, 8.0]}}]}, "circles[0].circle: missing \"radius\""),
+    ("geoFence", {"circles": [{"circle": {"center": [47.0], "radius": 3}}]}, "circle.center: expected [latitude"),
+    ("geoFence", {"breachReturn": [47.0, 8.0, None]}, "breachReturn[2]: expected a finite altitude"),
+    ("rallyPoints", {"points": [[47.0, 8.0]]}, "rallyPoints.points[0]: expected [latitude, longitude, altitude]"),
+    ("rallyPoints", {"points": [[47.0, 200.0, 5.0]]}, "points[0][1]: longitude 200.0"),
+    ("rallyPoints", {"version": 3}, "rallyPoints: version 3"),
+])
+def test_bad_fence_and_rally_sections_are_named(section, change, expected):
+    base = {"geoFence": FENCE_DOC, "rallyPoints": RALLY_DOC}[section]
+    with pytest.raises(ValueError) as e:
+        planfile.parse_plan(json.dumps({**PLAN, section: {**base, **change}}), "f.plan")
+    assert expected in str(e.value) and str(e.value).startswith("f.plan: "), str(e.value)
