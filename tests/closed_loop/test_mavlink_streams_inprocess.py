@@ -172,10 +172,13 @@ def test_a_stream_at_the_tick_rate_is_served_every_tick_and_get_message_interval
 
 def test_request_message_sends_one_and_what_cannot_be_served_is_refused_with_why(flying):
     v, api = flying
-    for name in ("HIGHRES_IMU", "ODOMETRY", "ATTITUDE_TARGET", "ALTITUDE"):
-        api.drain()
+    for name in ("HIGHRES_IMU", "ODOMETRY", "ATTITUDE_TARGET", "ALTITUDE", "GPS_GLOBAL_ORIGIN"):
+        api.last.pop(name, None)
         assert api.command(M.MAV_CMD_REQUEST_MESSAGE, IDS[name]).result == ACCEPTED, name
         assert name in api.last, name  # sent before the ACK
+    origin = api.last["GPS_GLOBAL_ORIGIN"]  # the local frame's (0, 0, 0): home's point at boot
+    assert (origin.latitude, origin.longitude, origin.altitude) == \
+        (round(v.home.lat_deg * 1e7), round(v.home.lon_deg * 1e7), round(v.home.alt_m * 1000))
     rates = dict(v.face.streams.interval_us)
     for msg_id, why in ((M.MAVLINK_MSG_ID_RC_CHANNELS, "cannot be streamed"), (9999, "cannot be streamed"),
                         (M.MAVLINK_MSG_ID_HEARTBEAT, "fixed at 1 Hz")):

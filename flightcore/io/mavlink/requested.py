@@ -59,7 +59,7 @@ class Requested:
             "POSITION_TARGET_GLOBAL_INT": self.position_target_global_int, "ODOMETRY": self.odometry,
             "ESTIMATOR_STATUS": self.estimator_status, "VIBRATION": self.vibration,
             "SERVO_OUTPUT_RAW": self.servo_output_raw, "ACTUATOR_OUTPUT_STATUS": self.actuator_output_status,
-            "ALTITUDE": self.altitude,
+            "ALTITUDE": self.altitude, "GPS_GLOBAL_ORIGIN": self.gps_global_origin,
         }
 
     # --- from the simulator's sensors (HIL_SENSOR: FRD, m/s², rad/s, gauss, hPa, °C) --------------------------
@@ -191,6 +191,13 @@ class Requested:
         baro = s.pressure_alt if s is not None else math.nan
         return self.mav.altitude_encode(record.t_us, baro, self.origin.alt_m + z, z, z - self.home()[2],
                                         math.nan, math.nan)
+
+    def gps_global_origin(self, record):
+        """GPS_GLOBAL_ORIGIN.hpp: the local frame's origin (lat/lon degE7, altitude mm AMSL); time_usec when it was
+        set, at boot here (the origin never moves)."""
+        o = self.origin
+        return self.mav.gps_global_origin_encode(int(round(o.lat_deg * 1e7)), int(round(o.lon_deg * 1e7)),
+                                                 int(round(o.alt_m * 1000)), 0)
 
 
 def _ref_ned(ref: Reference):

@@ -48,7 +48,7 @@ DEFAULT_RATES_HZ = {
 # PX4 streams this vehicle can fill, off until asked for (requested.py builds them; nothing runs while they are off).
 ON_REQUEST = ("HIGHRES_IMU", "SCALED_IMU", "SCALED_PRESSURE", "ATTITUDE_TARGET", "POSITION_TARGET_LOCAL_NED",
               "POSITION_TARGET_GLOBAL_INT", "ODOMETRY", "ESTIMATOR_STATUS", "VIBRATION", "SERVO_OUTPUT_RAW",
-              "ACTUATOR_OUTPUT_STATUS", "ALTITUDE")
+              "ACTUATOR_OUTPUT_STATUS", "ALTITUDE", "GPS_GLOBAL_ORIGIN")
 MSG_IDS = {name: getattr(M, f"MAVLINK_MSG_ID_{name}")
            for name in (*DEFAULT_RATES_HZ, *ON_REQUEST, "AUTOPILOT_VERSION")}
 NAMES_BY_ID = {v: k for k, v in MSG_IDS.items()}
