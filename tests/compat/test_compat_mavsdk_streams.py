@@ -19,6 +19,13 @@ async def streams(drone, instance):
     out("imu", down=a.down_m_s2, forward=a.forward_m_s2, right=a.right_m_s2,
         gyro=max(abs(g.forward_rad_s), abs(g.right_rad_s), abs(g.down_rad_s)), mag_down=m.down_gauss,
         temperature=imu.temperature_degc, stamps=stamps)
+    await drone.telemetry.set_rate_imu(1000.0)  # every tick: the face is then served every tick
+    fast = []
+    async for imu in drone.telemetry.imu():
+        fast.append(imu.timestamp_us)
+        if len(fast) == 50:
+            break
+    out("imu_1khz", steps=sorted({b - a for a, b in zip(fast[10:], fast[11:])}))  # after the old rate's last
     await drone.telemetry.set_rate_odometry(50.0)
     o = await first(drone.telemetry.odometry(), lambda o: True, 10, "odometry")
     out("odometry", down=o.position_body.z_m, qw=o.q.w, speed=abs(o.velocity_body.x_m_s))
@@ -43,6 +50,7 @@ def test_mavsdk_set_rate_imu_odometry_altitude_actuators_then_their_streams(spaw
     stamps = imu["stamps"]  # 200 Hz of simulated time on average; each on the face's 4 ms grid, as PX4's loop
     steps = {b - a for a, b in zip(stamps, stamps[1:], strict=False)}
     assert steps <= {4000, 8000} and abs((stamps[-1] - stamps[0]) / (len(stamps) - 1) - 5000) <= 4000 / 19, report
+    assert s["imu_1khz"]["steps"] == [1000], report  # 1 kHz of simulated time through the real core loop
     # ODOMETRY's frames (LOCAL_NED, BODY_FRD, as PX4 sends them) are not in MAVSDK's Odometry.MavFrame: it shows
     # UNDEF for PX4 too; the frames are checked with pymavlink (tests/closed_loop/test_mavlink_streams_inprocess.py).
     assert abs(s["odometry"]["down"]) < 0.05 and s["odometry"]["qw"] > 0.99, report
