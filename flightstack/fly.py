@@ -151,6 +151,9 @@ def run_fly(args) -> int:
     for note in mission.notes:
         say(f"{args.file}: {note}")
     say(f"{args.file}: {len(items)} items: " + ", ".join(it.name for it in items))
+    if mission.fence or mission.rally:
+        say(f"{args.file}: fence of {len(planfile.fence_areas(mission.fence))} areas, "
+            f"{len(mission.rally)} rally points")
 
     url = args.connect or f"udpin:127.0.0.1:{ports.api_client_port(args.instance)}"
     try:
@@ -159,12 +162,26 @@ def run_fly(args) -> int:
         return fail(f"cannot open {url}: {e}" + (" (another client on the port? use --connect)"
                                                  if "in use" in str(e) else ""))
     try:
-        return _fly(args, conn, url, items)
+        return _fly(args, conn, url, items, mission)
     finally:
         conn.close()
 
 
-def _fly(args, conn, url: str, items) -> int:
+def upload_plan(conn, sysid: int, items, plan=None, observer=None) -> None:
+    """A .plan's fence and rally points (mission_type FENCE and RALLY; empty lists clear the vehicle's), then the
+    mission; MissionError when the vehicle refuses one. The fence goes first so that the vehicle checks the mission
+    against the fence it will fly with; QGroundControl sends the same lists with the same types."""
+    if plan is not None and plan.has_fence_rally:
+        for mission_type, noun, lst in ((M.MAV_MISSION_TYPE_FENCE, "fence items", plan.fence),
+                                        (M.MAV_MISSION_TYPE_RALLY, "rally points", plan.rally)):
+            MissionClient(conn, sysid, 1, observer=observer, log=say, mission_type=mission_type).upload(lst)
+            say(f"uploaded {len(lst)} {noun}" if lst else f"no {noun} in the plan: the vehicle's cleared")
+    client = MissionClient(conn, sysid, 1, observer=observer, log=say)
+    client.upload(items)
+    say(f"uploaded {len(items)} items" + (f" ({client.resent} resent)" if client.resent else ""))
+
+
+def _fly(args, conn, url: str, items, plan=None) -> int:
     want = ports.sysid(args.instance) if args.connect is None else None
     deadline = time.monotonic() + HEARTBEAT_TIMEOUT_S
     hb = None
@@ -182,12 +199,10 @@ def _fly(args, conn, url: str, items) -> int:
     follower = Follower(items, sysid)
     follower.feed(hb)
 
-    client = MissionClient(conn, sysid, 1, observer=follower.feed, log=say)
     try:
-        client.upload(items)
+        upload_plan(conn, sysid, items, plan, follower.feed)
     except MissionError as e:
         return fail(str(e))
-    say(f"uploaded {len(items)} items" + (f" ({client.resent} resent)" if client.resent else ""))
 
     if not follower.armed:
         if args.no_arm:

@@ -61,7 +61,9 @@ class MissionClient:
     `observer` (e.g. to print STATUSTEXTs), none are lost."""
 
     def __init__(self, conn, target_system: int, target_component: int = 1, *, timeout_s: float = TIMEOUT_S,
-                 retries: int = RETRIES, observer: Callable | None = None, log: Callable[[str], None] | None = None):
+                 retries: int = RETRIES, observer: Callable | None = None, log: Callable[[str], None] | None = None,
+                 mission_type: int = MISSION):
+        """`mission_type`: which list it transfers, MAV_MISSION_TYPE_MISSION, _FENCE or _RALLY."""
         if "mission_type" not in type(conn.mav).mission_count_send.__code__.co_varnames:
             raise ValueError("MissionClient needs a MAVLink 2 connection: use missionclient.connect(url), or set "
                              "MAVLINK20=1 before importing pymavlink.mavutil")
@@ -72,6 +74,7 @@ class MissionClient:
         self.observer = observer
         self.log = log or (lambda s: None)
         self.resent = 0  # how many times something was sent again (a measure of loss)
+        self.mission_type = mission_type
 
     # --- receiving ---
 
@@ -92,15 +95,16 @@ class MissionClient:
             if m is None:
                 continue
             t = m.get_type()
-            if t in types and self._for_us(m) and getattr(m, "mission_type", MISSION) == MISSION:
+            if t in types and self._for_us(m) and getattr(m, "mission_type", MISSION) == self.mission_type:
                 return m
             if self.observer is not None and t != "BAD_DATA":
                 self.observer(m)
 
-    @staticmethod
-    def _ack_error(m) -> None:
+    def _ack_error(self, m) -> None:
         if m.get_type() == "MISSION_ACK" and m.type != M.MAV_MISSION_ACCEPTED:
-            raise MissionError(f"vehicle rejected the mission: {result_name(m.type)}")
+            noun = {M.MAV_MISSION_TYPE_FENCE: "fence", M.MAV_MISSION_TYPE_RALLY: "rally points"}.get(
+                self.mission_type, "mission")
+            raise MissionError(f"vehicle rejected the {noun}: {result_name(m.type)}")
 
     # --- sending ---
 
@@ -110,16 +114,16 @@ class MissionClient:
         mav = self.conn.mav
         if as_int:
             mav.mission_item_int_send(ts, tc, seq, it.frame, it.command, 0, int(it.autocontinue), it.param1,
-                                      it.param2, it.param3, it.param4, it.x, it.y, it.z, MISSION)
+                                      it.param2, it.param3, it.param4, it.x, it.y, it.z, self.mission_type)
         else:  # the float MISSION_ITEM a vehicle asking with MISSION_REQUEST expects
             x, y = x_y_as_float(it.frame, it.x, it.y)
             mav.mission_item_send(ts, tc, seq, it.frame, it.command, 0, int(it.autocontinue), it.param1,
-                                  it.param2, it.param3, it.param4, x, y, it.z, MISSION)
+                                  it.param2, it.param3, it.param4, x, y, it.z, self.mission_type)
 
     def upload(self, items: list[MissionItem]) -> None:
         ts, tc = self.target
         n = len(items)
-        self.conn.mav.mission_count_send(ts, tc, n, MISSION)
+        self.conn.mav.mission_count_send(ts, tc, n, self.mission_type)
         self.log(f"mission: sent MISSION_COUNT {n}")
         asked, last_seq, last_int, silent = False, None, True, 0
         sent_last = n == 0
@@ -134,7 +138,7 @@ class MissionClient:
                 self.resent += 1
                 if not asked:
                     self.log(f"mission: no request, MISSION_COUNT again ({silent}/{self.retries})")
-                    self.conn.mav.mission_count_send(ts, tc, n, MISSION)
+                    self.conn.mav.mission_count_send(ts, tc, n, self.mission_type)
                 else:
                     self.log(f"mission: silence, item {last_seq} again ({silent}/{self.retries})")
                     self._send_item(items, last_seq, last_int)
@@ -160,7 +164,7 @@ class MissionClient:
         for attempt in range(self.retries + 1):
             if attempt:
                 self.resent += 1
-            mav.mission_request_list_send(ts, tc, MISSION)
+            mav.mission_request_list_send(ts, tc, self.mission_type)
             m = self._wait({"MISSION_COUNT", "MISSION_ACK"}, self.timeout_s)
             if m is not None:
                 self._ack_error(m)
@@ -175,7 +179,7 @@ class MissionClient:
             for attempt in range(self.retries + 1):
                 if attempt:
                     self.resent += 1
-                mav.mission_request_int_send(ts, tc, seq, MISSION)
+                mav.mission_request_int_send(ts, tc, seq, self.mission_type)
                 got = None
                 deadline = time.monotonic() + self.timeout_s
                 while got is None and time.monotonic() < deadline:
@@ -195,7 +199,7 @@ class MissionClient:
                 x, y = x_y_as_int(got.frame, got.x, got.y, f"downloaded item {seq}")
             items.append(MissionItem(got.command, got.frame, got.param1, got.param2, got.param3, got.param4, x, y,
                                      got.z, bool(got.autocontinue)))
-        mav.mission_ack_send(ts, tc, M.MAV_MISSION_ACCEPTED, MISSION)
+        mav.mission_ack_send(ts, tc, M.MAV_MISSION_ACCEPTED, self.mission_type)
         return items
 
     def clear(self) -> None:
@@ -203,7 +207,7 @@ class MissionClient:
         for attempt in range(self.retries + 1):
             if attempt:
                 self.resent += 1
-            self.conn.mav.mission_clear_all_send(ts, tc, MISSION)
+            self.conn.mav.mission_clear_all_send(ts, tc, self.mission_type)
             m = self._wait({"MISSION_ACK"}, self.timeout_s)
             if m is not None:
                 self._ack_error(m)

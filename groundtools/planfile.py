@@ -83,6 +83,7 @@ class Mission:
     notes: list[str] = field(default_factory=list)  # what reading the file changed or dropped
     fence: list[MissionItem] = field(default_factory=list)  # the .plan's geoFence as FENCE items (mission_type 1)
     rally: list[MissionItem] = field(default_factory=list)  # its rallyPoints as RALLY items (mission_type 2)
+    has_fence_rally: bool = False  # a .plan: its fence and rally lists replace the vehicle's (empty ones clear them)
 
 
 def x_y_as_float(frame: int, x: int, y: int) -> tuple[float, float]:
@@ -248,7 +249,8 @@ def parse_plan(text: str, source: str = "<plan>") -> Mission:
         items[index] = replace(items[index], param1=float(seq))
     fence = _geofence(doc.get("geoFence"), source)
     rally = _rally_points(doc.get("rallyPoints"), source)
-    return Mission(_counted(items, f"{source}: mission.items"), home, source, fence=fence, rally=rally)
+    return Mission(_counted(items, f"{source}: mission.items"), home, source, fence=fence, rally=rally,
+                   has_fence_rally=True)
 
 
 # --- geoFence and rallyPoints: QGroundControl's GeoFenceController / RallyPointController JSON ----------------
