@@ -467,9 +467,9 @@ class Commander:
             self.reference = Hover(x, y, z, yaw) if self.status.landed else self._hold_reference()
             self.mission.resume()
         elif action == "offboard":
-            s, af = self._state, self.airframe
-            self.reference = offboard_reference(self.offboard_setpoint, self.reference, (x, y, z),
-                                                (s.roll_rad, s.pitch_rad, yaw), af.mass_kg * af.gravity_mps2)
+            af = self.airframe
+            self.reference = offboard_reference(self.offboard_setpoint, self.reference, (x, y, z), self._state,
+                                                af.mass_kg * af.gravity_mps2)
         elif action == "goto":
             to_yaw = yaw if request.yaw_rad is None else request.yaw_rad
             self.reference = Transition.at_speed((x, y, z), request.point, self._t,

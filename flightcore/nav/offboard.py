@@ -20,14 +20,17 @@ from dataclasses import dataclass
 from flightcore.control.types import AttitudeReference, Reference
 from flightmath.frames import (
     body_rates_to_euler_rates,
+    euler_to_matrix,
     euler_to_quat,
     frd_to_flu,
     ned_to_nwu,
     quat_multiply,
     quat_ned_to_nwu,
     quat_to_euler,
+    rotate,
     yaw_ned_to_nwu,
 )
+from flightmath.state import MeasuredState
 
 IGNORE_POS, IGNORE_VEL, IGNORE_ACC = 0b111, 0b111 << 3, 0b111 << 6
 FORCE = 1 << 9
@@ -56,17 +59,80 @@ class Setpoint:
 
 
 def setpoint_from_ned(t_s: float, type_mask: int, pos_ned, vel_ned, acc_ned, yaw_ned, yaw_rate_ned):
-    """→ (Setpoint, "") or (None, reason). Only the fields the mask keeps are checked."""
+    """A setpoint in MAV_FRAME_LOCAL_NED (or a global one made local) → (Setpoint, "") or (None, reason). A vector
+    is used unless all three of its components are ignored. Only the fields the mask keeps are checked."""
     def used(mask):
         return not (type_mask & mask) == mask
 
-    pos = ned_to_nwu(pos_ned) if used(IGNORE_POS) else None
-    vel = ned_to_nwu(vel_ned) if used(IGNORE_VEL) else None
-    acc = ned_to_nwu(acc_ned) if used(IGNORE_ACC) and not type_mask & FORCE else None
+    return _checked(t_s, type_mask, ned_to_nwu(pos_ned) if used(IGNORE_POS) else None,
+                    ned_to_nwu(vel_ned) if used(IGNORE_VEL) else None,
+                    ned_to_nwu(acc_ned) if used(IGNORE_ACC) else None, yaw_ned, yaw_rate_ned)
+
+
+# SET_POSITION_TARGET_LOCAL_NED's frames (MAV_FRAME_*). PX4 flies LOCAL_NED and BODY_NED only; the others are
+# flown as the MAVLink spec defines them (docs/mavlink.md, "Offboard").
+LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED, BODY_FRD, LOCAL_FRD = 1, 7, 8, 9, 12, 20
+FRAME_NAMES = {LOCAL_NED: "LOCAL_NED", LOCAL_OFFSET_NED: "LOCAL_OFFSET_NED", BODY_NED: "BODY_NED",
+               BODY_OFFSET_NED: "BODY_OFFSET_NED", BODY_FRD: "BODY_FRD", LOCAL_FRD: "LOCAL_FRD"}
+NOT_PX4_FRAMES = (LOCAL_OFFSET_NED, BODY_OFFSET_NED, BODY_FRD, LOCAL_FRD)
+
+
+def setpoint_in_frame(t_s: float, frame: int, type_mask: int, pos, vel, acc, yaw_ned, yaw_rate_ned, here):
+    """A SET_POSITION_TARGET_LOCAL_NED in any frame → (Setpoint in NWU, "") or (None, reason), converted once, on
+    arrival, with `here` (the vehicle's MeasuredState then; None before the first estimate) for the frames that
+    move or turn with the vehicle. Yaw and yaw rate are always a heading and a rate about NED's down axis, as
+    PX4 reads them in BODY_NED.
+
+    - LOCAL_NED: as is.
+    - BODY_NED (PX4, mavlink_receiver.cpp handle_message_set_position_target_local_ned): velocity and
+      acceleration are FRD, rotated by the vehicle's whole attitude; a vector is used only if none of its three
+      components is ignored; the position is not used (PX4 sets it NaN: a position-only BODY_NED is invalid).
+    - LOCAL_OFFSET_NED (spec): NED axes, the position an offset from where the vehicle is.
+    - BODY_OFFSET_NED = BODY_FRD (spec): FRD axes of the vehicle's attitude, the position an offset from where the
+      vehicle is.
+    - LOCAL_FRD (spec): the forward axis the vehicle's heading in the horizontal plane, the origin the local one.
+    """
+    if frame == LOCAL_NED:
+        return setpoint_from_ned(t_s, type_mask, pos, vel, acc, yaw_ned, yaw_rate_ned)
+    name = FRAME_NAMES.get(frame)
+    if name is None:
+        return None, f"offboard frame {frame} is not supported"
+    if here is None:
+        return None, f"offboard frame {name}: no state estimate yet"
+    if frame == LOCAL_OFFSET_NED:
+        rot = None
+    elif frame == LOCAL_FRD:
+        rot = euler_to_matrix(0.0, 0.0, here.yaw_rad)
+    else:
+        rot = euler_to_matrix(here.roll_rad, here.pitch_rad, here.yaw_rad)
+
+    def world(v):  # NED or FRD axes → NWU
+        return ned_to_nwu(v) if rot is None else rotate(rot, frd_to_flu(v))
+
+    if frame == BODY_NED:
+        def used(mask):
+            return not type_mask & mask
+        p = None
+        if not (used(IGNORE_VEL) or used(IGNORE_ACC)):
+            return None, "offboard frame BODY_NED takes velocity or acceleration (PX4 does not use its position)"
+    else:
+        def used(mask):
+            return not (type_mask & mask) == mask
+        p = world(pos) if used(IGNORE_POS) else None
+        if p is not None and frame != LOCAL_FRD:  # an offset from where the vehicle is
+            p = (here.x_m + p[0], here.y_m + p[1], here.z_m + p[2])
+    return _checked(t_s, type_mask, p, world(vel) if used(IGNORE_VEL) else None,
+                    world(acc) if used(IGNORE_ACC) else None, yaw_ned, yaw_rate_ned)
+
+
+def _checked(t_s: float, type_mask: int, pos, vel, acc, yaw_ned, yaw_rate_ned):
+    """NWU vectors (None: ignored) and the mask's yaw fields → (Setpoint, "") or (None, reason)."""
     yaw = yaw_ned_to_nwu(yaw_ned) if not type_mask & IGNORE_YAW else None
     rate = yaw_ned_to_nwu(yaw_rate_ned) if not type_mask & IGNORE_YAW_RATE else None
     if pos is None and vel is None and acc is None:
         return None, "offboard setpoint ignores position, velocity and acceleration"
+    if acc is not None and type_mask & FORCE:  # PX4: "SET_POSITION_TARGET_LOCAL_NED force not supported"
+        return None, "offboard force setpoints are not supported"
     for name, v, limit in (("position", pos, MAX_DISTANCE_M), ("velocity", vel, MAX_SPEED_MPS),
                            ("acceleration", acc, MAX_ACC_MPS2)):
         if v is not None and not all(math.isfinite(c) and abs(c) <= limit for c in v):
@@ -80,17 +146,23 @@ def setpoint_from_ned(t_s: float, type_mask: int, pos_ned, vel_ned, acc_ned, yaw
 class OffboardReference:
     """The latest setpoint as a Reference at time t (a trajectory object for the commander)."""
 
-    def __init__(self, sp: Setpoint, here: tuple, yaw_now: float):
+    def __init__(self, sp: Setpoint, here: tuple, yaw_now: float, velocity_now: tuple = (0.0, 0.0, 0.0)):
         self.sp = sp
         self.origin = here if sp.position is None else sp.position
         self.yaw0 = yaw_now if sp.yaw_rad is None else sp.yaw_rad
+        # Acceleration alone (PX4 then controls neither position nor velocity): both integrate it from the
+        # vehicle's, so the reference is the trajectory that acceleration flies.
+        self.v0 = velocity_now if sp.position is None and sp.velocity is None else None
 
     def at(self, t: float) -> Reference:
         sp = self.sp
         dt = max(0.0, t - sp.t_s)
         vel = sp.velocity or (0.0, 0.0, 0.0)
         acc = sp.acceleration or (0.0, 0.0, 0.0)
-        if sp.position is None:  # velocity control: the position reference moves with it
+        if self.v0 is not None:
+            vel = tuple(v + a * dt for v, a in zip(self.v0, acc, strict=True))
+            pos = tuple(o + (v + 0.5 * a * dt) * dt for o, v, a in zip(self.origin, self.v0, acc, strict=True))
+        elif sp.position is None:  # velocity control: the position reference moves with it
             pos = tuple(o + v * dt for o, v in zip(self.origin, vel, strict=True))
         else:
             pos = sp.position
@@ -175,15 +247,15 @@ class OffboardAttitudeReference:
         return AttitudeReference(*self._head, yaw, yaw_rate, 0.0, roll, pitch, self.thrust_n, rates)
 
 
-def offboard_reference(sp, previous, here: tuple, attitude_now: tuple, hover_thrust_n: float):
-    """The reference a new offboard setpoint flies: OffboardReference for a position/velocity/acceleration one,
-    OffboardAttitudeReference for an attitude target (body rates continue the attitude of the `previous`
-    reference where it was one, at the new setpoint's time, else start at the vehicle's `attitude_now`
-    (roll, pitch, yaw))."""
+def offboard_reference(sp, previous, here: tuple, state: MeasuredState, hover_thrust_n: float):
+    """The reference a new offboard setpoint flies from `here` (NWU, on or above the ground) and the vehicle's
+    `state`: OffboardReference for a position/velocity/acceleration one, OffboardAttitudeReference for an attitude
+    target (body rates continue the attitude of the `previous` reference where it was one, at the new setpoint's
+    time, else start at the vehicle's attitude)."""
     if type(sp) is not AttitudeSetpoint:
-        return OffboardReference(sp, here, attitude_now[2])
+        return OffboardReference(sp, here, state.yaw_rad, (state.vx_nwu_mps, state.vy_nwu_mps, state.vz_nwu_mps))
     if isinstance(previous, OffboardAttitudeReference):
         q0 = previous.quat_at(sp.t_s)
     else:
-        q0 = euler_to_quat(*attitude_now)
+        q0 = euler_to_quat(state.roll_rad, state.pitch_rad, state.yaw_rad)
     return OffboardAttitudeReference(sp, here, q0, hover_thrust_n)

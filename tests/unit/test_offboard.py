@@ -69,13 +69,17 @@ def test_an_attitude_target_in_ned_becomes_a_constant_nwu_attitude_reference():
 
 def test_body_rate_targets_integrate_from_the_last_reference_without_a_seam():
     from flightcore.nav.offboard import attitude_setpoint_from_frd, offboard_reference
+    from flightmath.state import measured_state_of
+
+    def at_yaw(yaw):
+        return measured_state_of((0, 0, 2, 0, 0, 0, 0, 0, yaw, 0, 0, 0))
 
     sp1, _ = attitude_setpoint_from_frd(0.0, 0b1000_0000, (1, 0, 0, 0), 0.0, 0.0, 0.5, 0.5)
-    r1 = offboard_reference(sp1, None, (0, 0, 2), (0.0, 0.0, 0.2), 6.0)
+    r1 = offboard_reference(sp1, None, (0, 0, 2), at_yaw(0.2), 6.0)
     assert r1.at(0.0).yaw_rad == pytest.approx(0.2) and r1.at(1.0).yaw_rad == pytest.approx(0.2 - 0.5)
     assert r1.at(1.0).yaw_rate_radps == pytest.approx(-0.5) and r1.at(1.0).body_rates_radps == (0.0, -0.0, -0.5)
     sp2, _ = attitude_setpoint_from_frd(1.0, 0b1000_0000, (1, 0, 0, 0), 0.0, 0.0, 0.5, 0.5)
-    r2 = offboard_reference(sp2, r1, (0, 0, 2), (0.0, 0.0, 9.9), 6.0)  # continues r1, not the vehicle's yaw
+    r2 = offboard_reference(sp2, r1, (0, 0, 2), at_yaw(9.9), 6.0)  # continues r1, not the vehicle's yaw
     assert r2.at(2.0).yaw_rad == pytest.approx(0.2 - 1.0)
 
 

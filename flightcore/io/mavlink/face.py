@@ -98,7 +98,8 @@ class MavlinkFace:
         self.router = r = Router(self.sysid, self.statustext)
         self.missions = Missions(c, home, self.statustext, self.send_all, self.broadcast, clock)
         self.parameters = p = Parameters(self.sysid, params, core, self.statustext, lambda: self.signing.active)
-        self.setpoints = Setpoints(c, home, lambda: self._t_us, self.statustext)
+        self.setpoints = Setpoints(c, home, lambda: self._t_us, self.statustext,
+                                   lambda: None if self.record is None else self.record.measured)
         self.commands = Commands(c, home, lambda: params.get("MIS_TAKEOFF_ALT"), lambda: self.record,
                                  self.streams, self.missions, self.broadcast, self.statustext)
         r.add("HEARTBEAT", self._heartbeat, Target.NONE)
