@@ -12,7 +12,17 @@ from vehicle_harness import InProcessVehicle
 
 from flightcore.io.mavlink.face import FACE_PERIOD_US
 from flightcore.io.mavlink.streams import DEFAULT_RATES_HZ, ON_REQUEST
-from flightmath.frames import euler_nwu_to_ned, euler_to_quat, flu_to_frd, nwu_to_ned, quat_nwu_to_ned, quat_to_euler
+from flightmath.frames import (
+    euler_nwu_to_ned,
+    euler_to_matrix,
+    euler_to_quat,
+    flu_to_frd,
+    frd_to_flu,
+    nwu_to_ned,
+    quat_nwu_to_ned,
+    quat_to_euler,
+    rotate,
+)
 from flightmath.geo import ned_to_geodetic
 from flightproto.simlink import encode_sensor, new_mavlink
 
@@ -122,8 +132,9 @@ def test_each_stream_asked_for_comes_at_its_rate_with_what_the_vehicle_did(flyin
         assert (m.frame_id, m.child_frame_id) == (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD)
         assert (m.x, m.y, m.z) == pytest.approx(nwu_to_ned((s.x_m, s.y_m, s.z_m)), abs=1e-5)
         assert m.q == pytest.approx(quat_nwu_to_ned(euler_to_quat(s.roll_rad, s.pitch_rad, s.yaw_rad)), abs=1e-6)
-        assert math.hypot(m.vx, m.vy, m.vz) == pytest.approx(math.hypot(s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps),
-                                                             abs=1e-5)
+        body_to_world = euler_to_matrix(s.roll_rad, s.pitch_rad, s.yaw_rad)  # the body velocity, turned back
+        v_world = rotate(body_to_world, frd_to_flu((m.vx, m.vy, m.vz)))
+        assert v_world == pytest.approx((s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps), abs=1e-5)
         assert math.isnan(m.pose_covariance[0]) and m.estimator_type == M.MAV_ESTIMATOR_TYPE_AUTOPILOT
     for m, _ in got["ESTIMATOR_STATUS"]:
         assert m.flags & M.ESTIMATOR_POS_HORIZ_ABS and not m.flags & M.ESTIMATOR_CONST_POS_MODE
