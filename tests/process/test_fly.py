@@ -230,11 +230,13 @@ class Vehicle:
                 return m
         raise AssertionError(f"no {types} within {timeout} s:\n{self.proc.text()}")
 
-    def set_param(self, name, value):
+    def set_param(self, *names_and_values):
+        """set_param(name, value, name, value, …) on one connection (each waits for a heartbeat)."""
         with self.listen() as mav:
-            mav.mav.param_set_send(mav.target_system, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
-            echo = self.recv(mav, "PARAM_VALUE", lambda m: m.param_id == name)
-            assert echo.param_value == pytest.approx(value), echo
+            for name, value in zip(names_and_values[::2], names_and_values[1::2], strict=True):
+                mav.mav.param_set_send(mav.target_system, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
+                echo = self.recv(mav, "PARAM_VALUE", lambda m, name=name: m.param_id == name)
+                assert echo.param_value == pytest.approx(value), echo
 
     def on_ground_disarmed_at(self, lat, lon, tolerance_m):
         with self.listen() as mav:
@@ -350,9 +352,14 @@ def test_square_mission_example_reports_every_item(vehicle):
 
 def test_offboard_figure_eight_example_flies_and_lands(real_time_vehicle):
     vehicle = real_time_vehicle
+    # Real time, so the flight's length is the test's: the eight at 7 s a lap (≈ 2.2 m/s at the crossing), 1.5 m
+    # up, a brisker descent and disarm than PX4's defaults (0.7 m/s, 2 s): the same eight, stream, switch to LAND
+    # and landing, about 8 s sooner. (The example's feed-forward velocities are per wall-clock second, so the
+    # vehicle cannot run faster than real time instead: at 2× it would be fed twice the speed it should fly.)
+    vehicle.set_param("MPC_LAND_SPEED", 1.5, "COM_DISARM_LAND", 0.5)
     script = ROOT / "examples" / "offboard_figure_eight.py"
     proc = subprocess.run([sys.executable, str(script), "--instance", str(vehicle.instance), "--laps", "1",
-                           "--period", "8", "--size", "2.5", "--altitude", "2.5"],
+                           "--period", "7", "--size", "2.5", "--altitude", "1.5"],
                           capture_output=True, text=True, timeout=55)
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out + vehicle.proc.text()
