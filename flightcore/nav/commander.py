@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 from flightcore.control.trajectories import Hover, Transition
-from flightcore.nav import failsafes
+from flightcore.nav import failsafes, geofence, rally
 from flightcore.nav.battery import Battery
 from flightcore.nav.follow import FollowTarget, TargetFix, TargetTrack, follow_settings
 from flightcore.nav.mission_executor import MissionExecutor
@@ -230,6 +230,8 @@ class Commander:
         self.takeover_action = takeover_action or (lambda: TAKEOVER_HOLD)
         self.airframe = airframe or Airframe()
         self.mission = MissionExecutor()
+        self.fence = geofence.NO_FENCE  # the uploaded geofence as flown (set by the mission protocol)
+        self.rally_points: tuple = ()  # NWU (x, y, z above home) of the uploaded rally points
         self.reset()
 
     def reset(self) -> None:
@@ -374,6 +376,10 @@ class Commander:
         """The failsafe table (flightcore.nav.failsafes) on what the vehicle knows now; its outcomes applied."""
         st, b = self.status, self.battery
         hx, hy, hz = self.home
+        cfg = self.settings
+        outside = bool(self.fence or cfg.fence_predict) and geofence.breached(
+            self.fence, (s.x_m, s.y_m, s.z_m), (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps), self.home,
+            cfg.fence_radius_m, cfg.fence_height_m, bool(cfg.fence_predict))
         facts = failsafes.Facts(
             flying=st.armed and not st.landed, offboard_mode=st.mode is Mode.OFFBOARD,
             battery_remaining=b.remaining, battery_percent=b.percent,
@@ -381,7 +387,8 @@ class Commander:
             gcs_silent_s=None if self.gcs_heard_s is None else t - self.gcs_heard_s,
             offboard_silent_s=None if self._offboard_heard_s is None else t - self._offboard_heard_s,
             manual_silent_s=self._manual_silent_s(),
-            manual_excepted=failsafes.manual_loss_excepted(st.mode, self.settings.rc_loss_except))
+            manual_excepted=failsafes.manual_loss_excepted(st.mode, self.settings.rc_loss_except),
+            outside_fence=outside)
         self.failsafes, outcomes = failsafes.evaluate(facts, self.settings, self.failsafes)
         for o in outcomes:
             if o.ends_offboard:
@@ -479,11 +486,12 @@ class Commander:
         elif action == "land":
             # Aim a little under the ground so the touchdown is firm; the land detector ends it.
             self.reference = Transition.at_speed((x, y, z), (x, y, -0.3), self._t, st.land_speed_mps, yaw)
-        elif action == "rtl":
-            hx, hy, hz = self.home
-            near = math.hypot(x - hx, y - hy) < st.rtl_min_dist_m
-            top = z if near else max(z, hz + st.rtl_alt_m)
-            self.reference = _route([(x, y, z), (x, y, top), (hx, hy, top), (hx, hy, hz - 0.3)], self._t,
+        elif action == "rtl":  # to home or a rally point, as RTL_TYPE says (flightcore.nav.rally)
+            hz = self.home[2]
+            dx, dy, dz = rally.destination((x, y), self.home, self.rally_points, st.rtl_type)
+            near = math.hypot(x - dx, y - dy) < st.rtl_min_dist_m
+            top = z if near else max(z, dz + st.rtl_alt_m)
+            self.reference = _route([(x, y, z), (x, y, top), (dx, dy, top), (dx, dy, hz - 0.3)], self._t,
                                     [st.climb_speed_mps, self.cruise_speed_mps, st.land_speed_mps], yaw)
 
     def _hold_reference(self):

@@ -19,8 +19,10 @@ The rows (the code below is the table; this is how it reads):
   regained".
 - offboard lost: no offboard setpoint for COM_OF_LOSS_T ends the stream; in OFFBOARD → COM_OBL_RC_ACT (0 hold,
   1 return, 2 land, 3 only announce), elsewhere silently; again at the next stream.
-- geofence: beyond GF_MAX_HOR_DIST from home or GF_MAX_VER_DIST above it (0: no limit) in flight → GF_ACTION
-  (1 hold, 2 return, 3 land, 0 only announce); again once back inside.
+- geofence: beyond GF_MAX_HOR_DIST from home or GF_MAX_VER_DIST above it (0: no limit), or outside the uploaded
+  fence (flightcore.nav.geofence; with GF_PREDICT at the predicted stopping point), in flight → GF_ACTION as PX4
+  numbers it (2 hold, 3 return, 5 land; 4 terminate lands here; 1 warning and 0 none only announce); again once
+  back inside.
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ class Facts:
     offboard_silent_s: float | None  # since the last offboard setpoint; None: no stream
     manual_silent_s: float | None = None  # since the last MANUAL_CONTROL; None: no sticks heard (since arming)
     manual_excepted: bool = False  # the mode flown is one COM_RCL_EXCEPT excepts from the manual control loss
+    outside_fence: bool = False  # outside the uploaded fence (flightcore.nav.geofence.breached)
 
 
 class Idle(Enum):
@@ -92,7 +95,7 @@ def _flying(f: Facts) -> bool:
 
 
 def _outside(f: Facts, s: FlightSettings) -> bool:
-    return ((s.fence_radius_m > 0 and f.from_home_m > s.fence_radius_m)
+    return (f.outside_fence or (s.fence_radius_m > 0 and f.from_home_m > s.fence_radius_m)
             or (s.fence_height_m > 0 and f.above_home_m > s.fence_height_m))
 
 
@@ -114,8 +117,8 @@ FAILSAFES: tuple[Failsafe, ...] = (
              lambda f, s: f.offboard_silent_s is not None and f.offboard_silent_s > s.offboard_loss_s,
              "COM_OBL_RC_ACT", {0: HOLD, 1: RETURN, 2: LAND}, "offboard setpoints lost: failsafe, ",
              lambda f: f.offboard_mode, Idle.SILENT, Clear.WHEN_CONDITION_CLEARS, ends_offboard=True),
-    Failsafe("geofence", _outside, "GF_ACTION", {1: HOLD, 2: RETURN, 3: LAND}, "geofence breached: ", _flying,
-             Idle.WAIT, Clear.WHEN_CONDITION_CLEARS),
+    Failsafe("geofence", _outside, "GF_ACTION", {2: HOLD, 3: RETURN, 4: LAND, 5: LAND}, "geofence breached: ",
+             _flying, Idle.WAIT, Clear.WHEN_CONDITION_CLEARS),
 )
 BY_NAME = {row.name: row for row in FAILSAFES}
 

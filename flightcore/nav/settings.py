@@ -21,6 +21,7 @@ class FlightSettings:
     cruise_speed_mps: float = _param("MPC_XY_CRUISE", 5.0)
     rtl_alt_m: float = _param("RTL_RETURN_ALT", 30.0)
     rtl_min_dist_m: float = _param("RTL_MIN_DIST", 10.0)  # nearer home, no climb first
+    rtl_type: int = _param("RTL_TYPE", 0)  # where a return goes: home or a rally point (flightcore.nav.rally)
     disarm_after_land_s: float = _param("COM_DISARM_LAND", 2.0)  # < 0: never
     acceptance_radius_m: float = _param("NAV_ACC_RAD", 2.0)
     altitude_radius_m: float = _param("NAV_MC_ALT_RAD", 0.8)
@@ -29,7 +30,8 @@ class FlightSettings:
     data_link_action: int = _param("NAV_DLL_ACT", 0)
     offboard_loss_s: float = _param("COM_OF_LOSS_T", 1.0)
     offboard_loss_action: int = _param("COM_OBL_RC_ACT", 0)
-    fence_action: int = _param("GF_ACTION", 1)
+    fence_action: int = _param("GF_ACTION", 2)  # PX4's: 0 none, 1 warning, 2 hold, 3 return, 4 terminate, 5 land
+    fence_predict: int = _param("GF_PREDICT", 0)  # 1: test the fence where the vehicle would stop
     fence_radius_m: float = _param("GF_MAX_HOR_DIST", 0.0)  # 0: no limit
     fence_height_m: float = _param("GF_MAX_VER_DIST", 0.0)  # 0: no limit
     battery_low: float = _param("BAT_LOW_THR", 0.15)  # share of the charge

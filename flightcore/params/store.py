@@ -152,7 +152,11 @@ def _declare(g: GainSet) -> tuple[ParamDef, ...]:
              "1 require it except on the onboard link, 2 require it on every link"),
         _real("COM_OF_LOSS_T", 1.0, 0.1, 60.0, "s", "offboard setpoint loss before its failsafe"),
         _int("COM_OBL_RC_ACT", 0, 0, 3, "offboard loss action: 0 hold, 1 return, 2 land, 3 off"),
-        _int("GF_ACTION", 1, 0, 3, "geofence breach action: 0 off, 1 hold, 2 return, 3 land"),
+        _int("GF_ACTION", 2, 0, 5, "geofence breach action (PX4's): 0 none, 1 warning, 2 hold, 3 return, "
+             "4 terminate (lands here), 5 land"),
+        _int("GF_PREDICT", 0, 0, 1, "1: test the geofence at the predicted stopping point"),
+        _int("RTL_TYPE", 0, 0, 6, "return destination: 0 closest of home and rally points, 1 rally point "
+             "(or mission landing) first, 3 closest of all, 5 rally points only; 2, 4, 6 fly as 0"),
         _real("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "m", "geofence radius around home (0 = none)"),
         _real("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", "geofence height above home (0 = none)"),
         _real("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s", "disarm this long after landing (−1 = never)"),

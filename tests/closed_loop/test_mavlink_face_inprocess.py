@@ -274,7 +274,7 @@ def test_the_battery_drains_with_flight_and_low_battery_returns_home(vehicle):
 def test_geofence_breach_returns_home(vehicle):
     api = vehicle.client("api")
     api.set_param("GF_MAX_HOR_DIST", 3.0)
-    api.set_param("GF_ACTION", 2, int32=True)
+    api.set_param("GF_ACTION", 3, int32=True)  # PX4's numbers: 3 return
     api.set_param("RTL_RETURN_ALT", 3.0)
     take_off(vehicle, api)
     home = api.expect("HOME_POSITION")

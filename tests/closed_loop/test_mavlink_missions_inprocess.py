@@ -57,11 +57,9 @@ def test_upload_download_clear_round_trip(vehicle):
     assert c.expect("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
     assert download(c) == []
     assert c.expect("MISSION_CURRENT").mission_state == M.MISSION_STATE_NO_MISSION
-    # Fence and rally lists are empty (QGC asks for them on connecting); uploading one is unsupported.
+    # The fence list is apart and empty (QGC asks for it on connecting); more in test_geofence_rally_inprocess.py.
     c.mav.mission_request_list_send(c.target_system, 1, M.MAV_MISSION_TYPE_FENCE)
     assert c.expect("MISSION_COUNT", lambda m: m.mission_type == M.MAV_MISSION_TYPE_FENCE).count == 0
-    c.mav.mission_count_send(c.target_system, 1, 3, M.MAV_MISSION_TYPE_RALLY)
-    assert c.expect("MISSION_ACK").type == M.MAV_MISSION_UNSUPPORTED
 
 
 def test_a_bad_item_rejects_the_upload_and_keeps_the_old_mission(vehicle):

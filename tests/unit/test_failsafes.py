@@ -76,12 +76,12 @@ ROWS = [
     ("offboard ended: ready for the next stream", FLYING, {}, {"offboard lost"}, [], NONE),
     ("no fence: anywhere", replace(FLYING, from_home_m=5000.0, above_home_m=400.0), {}, NONE, [], NONE),
     ("inside the fence", replace(FLYING, from_home_m=2.9), {"fence_radius_m": 3.0}, NONE, [], NONE),
-    ("beyond GF_MAX_HOR_DIST, GF_ACTION 1 holds", replace(FLYING, from_home_m=3.1), {"fence_radius_m": 3.0}, NONE,
+    ("beyond GF_MAX_HOR_DIST, GF_ACTION 2 holds", replace(FLYING, from_home_m=3.1), {"fence_radius_m": 3.0}, NONE,
      [("geofence", HOLD, "geofence breached: holding", CRIT, True)], {"geofence"}),
-    ("above GF_MAX_VER_DIST, GF_ACTION 2 returns", replace(FLYING, above_home_m=5.5),
-     {"fence_height_m": 5.0, "fence_action": 2}, NONE,
+    ("above GF_MAX_VER_DIST, GF_ACTION 3 returns", replace(FLYING, above_home_m=5.5),
+     {"fence_height_m": 5.0, "fence_action": 3}, NONE,
      [("geofence", RETURN, "geofence breached: returning", CRIT, True)], {"geofence"}),
-    ("breach, GF_ACTION 3 lands", replace(FLYING, from_home_m=9.0), {"fence_radius_m": 3.0, "fence_action": 3},
+    ("breach, GF_ACTION 5 lands", replace(FLYING, from_home_m=9.0), {"fence_radius_m": 3.0, "fence_action": 5},
      NONE, [("geofence", LAND, "geofence breached: landing", CRIT, True)], {"geofence"}),
     ("breach, GF_ACTION 0: only said", replace(FLYING, from_home_m=9.0), {"fence_radius_m": 3.0, "fence_action": 0},
      NONE, [("geofence", None, "geofence breached", WARN, True)], {"geofence"}),
@@ -158,7 +158,7 @@ def test_the_data_link_failsafe_lands_and_regained_is_said():
 
 
 def test_a_geofence_breach_returns_home():
-    c = Commander(FlightSettings(fence_radius_m=3.0, fence_action=2, rtl_alt_m=3.0),
+    c = Commander(FlightSettings(fence_radius_m=3.0, fence_action=3, rtl_alt_m=3.0),
                   start_requests=(Arm(), Takeoff(2.0)))
     v, core = fly(c, 4.0)
     assert c.handle(Reposition((6.0, 0.0, 2.0))).accepted

@@ -18,7 +18,7 @@ from typing import NamedTuple
 from pymavlink.dialects.v20 import common as M
 
 from flightcore.io.mavlink.streams import NAMES_BY_ID
-from flightcore.nav import bounds
+from flightcore.nav import bounds, geofence
 from flightcore.nav.commander import Arm, ChangeSpeed, Disarm, Reposition, SetMode, Takeoff
 from flightmath.frames import ned_to_nwu, wrap_pi, yaw_ned_to_nwu
 from flightmath.geo import Home, geodetic_to_ned
@@ -155,6 +155,8 @@ class Commands:
             yaw = None if problem else wrap_pi(yaw_ned_to_nwu(yaw_ned))
         if problem is None and math.isinf(p.p1):  # a finite ≤ 0, or NaN, is the cruise speed
             problem = bounds.finite("speed", p.p1, "m/s")
+        if problem is None:  # the uploaded fence, as PX4's navigator ("Reposition is outside geofence")
+            problem = geofence.target_problem(self.commander.fence, xy, self.commander.settings.fence_action)
         if problem:
             return DENIED, f"reposition refused: {problem}"
         speed = p.p1 if math.isfinite(p.p1) and p.p1 > 0 else None

@@ -18,7 +18,7 @@ from dataclasses import replace
 
 from pymavlink.dialects.v20 import common as M
 
-from flightcore.nav import bounds
+from flightcore.nav import bounds, geofence
 from flightcore.nav.offboard import (
     FRAME_NAMES,
     IGNORE_POS,
@@ -98,7 +98,8 @@ class Setpoints:
         limits = bounds.Limits(c.home, c.settings.fence_radius_m, c.settings.fence_height_m)
         if sp.position is not None:
             # No floor: an offboard landing may aim a little under the ground, as the vehicle's own does.
-            problem = bounds.point(sp.position, limits, low_m=None)
+            problem = bounds.point(sp.position, limits, low_m=None) or geofence.target_problem(
+                c.fence, sp.position[:2], c.settings.fence_action)
             if problem:
                 return None, f"offboard position: {problem}"
         if sp.yaw_rad is not None:
