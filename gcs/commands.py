@@ -150,9 +150,10 @@ class VehicleLink:
     def fetch_params(self) -> None:
         self._jobs.put(("params",))
 
-    def upload(self, items: list, label: str) -> None:
-        """`items`: groundtools.planfile.MissionItem list."""
-        self._jobs.put(("mission", list(items), label))
+    def upload(self, items: list, label: str, plan=None) -> None:
+        """`items`: groundtools.planfile.MissionItem list; `plan`: the .plan (planfile.Mission) they come from,
+        whose fence and rally points go first (mission_type FENCE, RALLY; empty lists clear the vehicle's)."""
+        self._jobs.put(("mission", list(items), label, plan))
 
     # --- the worker ----------------------------------------------------------------------------------
 
@@ -232,9 +233,14 @@ class VehicleLink:
             self._wait("PARAM_VALUE", lambda m: False, 0.2)
         self.say(f"{len(self.params)} parameters")
 
-    def _do_mission(self, items: list, label: str) -> None:
+    def _do_mission(self, items: list, label: str, plan=None) -> None:
         client = MissionClient(self.conn, self.sysid, observer=self._observe)
         try:
+            if plan is not None and plan.has_fence_rally:
+                for mission_type, noun, lst in ((M.MAV_MISSION_TYPE_FENCE, "fence items", plan.fence),
+                                                (M.MAV_MISSION_TYPE_RALLY, "rally points", plan.rally)):
+                    MissionClient(self.conn, self.sysid, observer=self._observe, mission_type=mission_type).upload(lst)
+                    self.say(f"{label}: {len(lst)} {noun} uploaded")
             client.upload(items)
             self.say(f"{label}: {len(items)} items uploaded")
         except MissionError as e:

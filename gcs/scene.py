@@ -1,5 +1,6 @@
 """The 3D scene: ground grid and home, and per vehicle a quadrotor posed by its attitude with spinning
-rotors and body axes, its flown trail, its reference path and its mission.
+rotors and body axes, its flown trail, its reference path, its mission, and the geofence and rally points of the
+plan loaded for it (inclusion areas green, exclusion areas red, rally points blue).
 
 Positions come in the local NWU frame of home (x north, y west, z up) — viser's world frame is z-up too,
 so they are drawn as they are. Rotors: 1 and 3 on the body ±x arm, 2 and 4 on ±y (flightmath.airframe).
@@ -11,10 +12,17 @@ import math
 
 import numpy as np
 
+from flightmath.frames import ned_to_nwu
+from flightmath.geo import Home, geodetic_to_ned
+from groundtools.planfile import fence_areas
+
 ARM_M = 0.23
 ROTOR_R = 0.11
 COLORS = [(230, 80, 60), (60, 120, 230), (40, 170, 90), (200, 150, 30), (150, 80, 200), (40, 170, 180)]
 SPIN_VISUAL = 0.02  # drawn rotor turns per radian of the real rotor: a turning, not a blur
+INCLUSION_COLOR, EXCLUSION_COLOR, RALLY_COLOR = (40, 190, 80), (220, 50, 50), (70, 140, 250)
+FENCE_Z_M = 0.05  # fences are drawn just above the ground: they bound the horizontal position
+CIRCLE_SEGMENTS = 64
 
 
 def color_of(sysid: int) -> tuple[int, int, int]:
@@ -50,6 +58,8 @@ class VehicleModel:
         self._angles = [0.0] * 4
         self._trail = self._ref = self._mission = None
         self._mission_key = None
+        self._fence: list = []  # the plan's fence and rally handles
+        self._fence_key = None
         self._marks = (False, "")  # (telemetry lost, what MAVLink says): the label as last drawn
         self._visible = True
 
@@ -120,6 +130,54 @@ class VehicleModel:
             self._mission.append(self.scene.add_line_segments(
                 f"{self.base}/mission/legs", np.stack([pts[:-1], pts[1:]], axis=1), (250, 140, 0),
                 thickness=1.5, thickness_units="screen"))
+
+
+    def fence(self, shapes: dict | None) -> None:
+        """The plan's geofence and rally points (`plan_shapes`), redrawn only when they change."""
+        key = repr(shapes)
+        if key == self._fence_key:
+            return
+        self._fence_key = key
+        for h in self._fence:
+            h.remove()
+        self._fence = []
+        if not shapes:
+            return
+        for k, (inclusion, loop) in enumerate(shapes["polygons"] + shapes["circles"]):
+            pts = np.asarray(loop, dtype=np.float32)
+            self._fence.append(self.scene.add_line_segments(
+                f"{self.base}/fence/area{k}", np.stack([pts[:-1], pts[1:]], axis=1),
+                INCLUSION_COLOR if inclusion else EXCLUSION_COLOR, thickness=2.5, thickness_units="screen"))
+        for k, p in enumerate(shapes["rally"]):
+            self._fence.append(self.scene.add_icosphere(f"{self.base}/fence/rally{k}", radius=0.15,
+                                                        color=RALLY_COLOR, position=tuple(p)))
+            self.scene.add_label(f"{self.base}/fence/rally{k}/label", f"rally {k + 1}", position=(0.0, 0.0, 0.2))
+
+
+def _nwu(origin: Home, lat: float, lon: float, up: float) -> tuple[float, float, float]:
+    x, y, _ = ned_to_nwu(geodetic_to_ned(origin, lat, lon, origin.alt_m))
+    return (float(x), float(y), float(up))
+
+
+def plan_shapes(fence_items: list, rally_items: list, origin) -> dict | None:
+    """A plan's FENCE and RALLY items (groundtools.planfile) as what the scene draws, in the vehicle's local NWU
+    frame (`origin`: its lat, lon, alt): closed loops per polygon and circle (inclusion?, points) and rally points
+    (altitude above home). None when there is nothing to draw or no origin yet."""
+    if origin is None or not (fence_items or rally_items):
+        return None
+    o = Home(float(origin[0]), float(origin[1]), float(origin[2]))
+    polygons, circles = [], []
+    for area in fence_areas(fence_items):
+        if area[0] == "polygon":
+            loop = [_nwu(o, lat, lon, FENCE_Z_M) for lat, lon in area[2]]
+            polygons.append((area[1], loop + loop[:1]))
+        else:
+            cx, cy, _ = _nwu(o, *area[2], FENCE_Z_M)
+            r = float(area[3])
+            circles.append((area[1], [(cx + r * math.cos(a), cy + r * math.sin(a), FENCE_Z_M)
+                                      for a in np.linspace(0.0, 2 * math.pi, CIRCLE_SEGMENTS + 1)]))
+    rally = [_nwu(o, it.x / 1e7, it.y / 1e7, it.z) for it in rally_items]
+    return {"polygons": polygons, "circles": circles, "rally": rally}
 
 
 def add_ground(scene) -> None:
