@@ -159,9 +159,9 @@ def test_mavproxy_connects_fetches_parameters_sets_modes_and_arms(spawn, tmp_pat
             proxy.expect(r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED", mark)
             proxy.expect(rf"Mode {name}\b", mark)
             observer.heartbeat_mode(name, timeout=5)
-        mark = proxy.send("long DO_SET_MODE 1 2 0")  # ALTCTL: a mode for a pilot's sticks, which it has not
+        mark = proxy.send("long DO_SET_MODE 1 5 0")  # ACRO: a mode this vehicle does not fly (issue 15 adds none)
         proxy.expect(r"Got COMMAND_ACK: DO_SET_MODE: DENIED", mark)
-        proxy.expect(r"AP: mode 2/0 is not flown", mark)
+        proxy.expect(r"AP: mode 5/0 is not flown", mark)
 
         mark = proxy.send("arm throttle")
         proxy.expect(r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED", mark)
