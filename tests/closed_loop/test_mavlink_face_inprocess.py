@@ -89,8 +89,8 @@ def test_arm_take_off_land_and_disarm(vehicle):
     api.expect("EXTENDED_SYS_STATE", lambda m: m.landed_state == M.MAV_LANDED_STATE_LANDING, timeout_s=5)
     api.expect("HEARTBEAT", lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, timeout_s=20)
     assert api.expect("GLOBAL_POSITION_INT").relative_alt < 100
-    api.mav.set_mode_send(vehicle.sysid, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0x7 << 16)  # no such mode
-    assert "not supported" in api.text(lambda t: "mode 0x70000" in t)
+    api.mav.set_mode_send(vehicle.sysid, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0xF << 16)  # no such mode
+    assert "not supported" in api.text(lambda t: "mode 0xf0000" in t)
 
 
 def test_parameters_list_set_reject_read_and_fly(vehicle):
