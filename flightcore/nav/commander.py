@@ -31,7 +31,7 @@ from flightcore.nav.follow import FollowTarget, TargetFix, TargetTrack, follow_s
 from flightcore.nav.mission_executor import MissionExecutor
 from flightcore.nav.offboard import offboard_reference
 from flightcore.nav.settings import FlightSettings
-from flightcore.nav.sticks import CENTRED, PositionSticks, Sticks, stick_limits
+from flightcore.nav.sticks import CENTRED, AttitudeSticks, PositionSticks, Sticks, stick_limits
 from flightmath.airframe import Airframe
 from flightmath.state import MeasuredState
 from flightproto.modes import PX4_NAMES, Mode
@@ -45,6 +45,7 @@ TAKEOFF_REACHED_M = 0.15
 MAX_CHANGE_SPEED_MPS = 20.0
 STOPPED = (0.0, 0.0, 0.0, 0.0)
 TAKEOVER_HOLD, TAKEOVER_LAND = 0, 1  # COM_TAKEOVER_ACT
+STICK_MODES = (Mode.POSCTL, Mode.ALTCTL, Mode.STABILIZED)  # flown by MANUAL_CONTROL (flightcore.nav.sticks)
 
 
 class Event(NamedTuple):
@@ -66,6 +67,7 @@ class Conditions:
     prearm_errors: tuple[str, ...] = ()
     has_mission: bool = False
     offboard_ok: bool = False
+    manual_ok: bool = False  # MANUAL_CONTROL heard within COM_RC_LOSS_T (ALTCTL and STABILIZED need it, as PX4)
 
 
 # --- requests -----------------------------------------------------------------------------------------
@@ -169,6 +171,10 @@ def _set_mode(s: Status, r: SetMode, c: Conditions) -> Decision:
         if not c.offboard_ok:
             return Decision(s, False, f"mode {name} refused: no offboard setpoints streaming")
         return Decision(replace(s, mode=m), True, f"mode {name}", "offboard")
+    if m in (Mode.ALTCTL, Mode.STABILIZED):  # PX4's mode_req_manual_control: no sticks, no stick mode
+        if not c.manual_ok:
+            return Decision(s, False, f"mode {name} refused: no manual control input (MANUAL_CONTROL)")
+        return Decision(replace(s, mode=m), True, f"mode {name}", "sticks")
     if m is Mode.AUTO_FOLLOW_TARGET:  # PX4's follow-target flight task flies from the air (take off first)
         if not s.armed or s.landed:
             return Decision(s, False, f"mode {name} refused: not flying (take off first)")
@@ -257,6 +263,7 @@ class Commander:
         self.sticks: Sticks | None = None  # the latest MANUAL_CONTROL (flightcore.nav.sticks); None: none heard
         self._sticks_heard_s: float | None = None
         self._pos_sticks: PositionSticks | None = None  # POSCTL flying the sticks (made at the first update)
+        self._att_sticks: AttitudeSticks | None = None  # ALTCTL or STABILIZED (made at the first update)
         self.target = TargetTrack()  # FOLLOW_TARGET's fixes (flightcore.nav.follow)
         self._follow: FollowTarget | None = None
         self._target_said: bool | None = None  # in AUTO.FOLLOW_TARGET: whether "target …" was said valid
@@ -311,6 +318,8 @@ class Commander:
         """A MANUAL_CONTROL (checked by flightcore.io.mavlink.manual) heard at simulated time t_s: POSCTL flies it
         from the next update; its silence is the manual control loss failsafe's."""
         self.sticks, self._sticks_heard_s = sticks, t_s
+        if not self.conditions.manual_ok:
+            self.conditions = replace(self.conditions, manual_ok=True)
 
     def _manual_silent_s(self) -> float | None:
         return None if self._sticks_heard_s is None else self._t - self._sticks_heard_s
@@ -366,6 +375,10 @@ class Commander:
             self._fly_sticks(t_s, dt, state)
         elif self.status.mode is Mode.AUTO_FOLLOW_TARGET and self._follow is not None and self.status.armed:
             self._fly_follow(t_s, dt, state)
+        elif self.status.mode in (Mode.ALTCTL, Mode.STABILIZED) and self.status.armed:
+            self._fly_attitude_sticks(t_s, dt, state)
+        elif self._sticks_heard_s is not None:
+            self._flown_sticks()  # keeps `manual_ok` (may ALTCTL or STABILIZED be entered?) up to date
         self.battery.drain_s = self.settings.battery_drain_s
         self.battery.drain(dt, commands, self.status.armed)
         self._watch(t_s, state)
@@ -407,11 +420,29 @@ class Commander:
         if self._pos_sticks is None:  # from where the reference is: no jump
             r = self.reference.at(t)
             self._pos_sticks = PositionSticks((r.x_m, r.y_m, r.z_m), (r.vx_mps, r.vy_mps, r.vz_mps), r.yaw_rad)
-        silent = self._manual_silent_s()
-        sticks = self.sticks if silent is not None and silent <= self.settings.rc_loss_s else CENTRED
+        sticks = self._flown_sticks()
         if self.status.landed:
             sticks = sticks._replace(pitch=0.0, roll=0.0)
         self.reference = self._pos_sticks.step(t, dt, sticks, (s.x_m, s.y_m, s.z_m), stick_limits(self.settings))
+
+    def _flown_sticks(self) -> Sticks:
+        """The last sticks until COM_RC_LOSS_T, then centred (PX4's Sticks on a lost signal)."""
+        silent = self._manual_silent_s()
+        ok = silent is not None and silent <= self.settings.rc_loss_s
+        if ok is not self.conditions.manual_ok:
+            self.conditions = replace(self.conditions, manual_ok=ok)
+        return self.sticks if ok else CENTRED
+
+    def _fly_attitude_sticks(self, t: float, dt: float, s: MeasuredState) -> None:
+        """ALTCTL or STABILIZED (flightcore.nav.sticks): an attitude target from the sticks (docs/control.md)."""
+        if self._att_sticks is None:
+            r = self.reference.at(t)
+            self._att_sticks = AttitudeSticks((s.x_m, s.y_m, r.z_m), (0.0, 0.0, r.vz_mps), r.yaw_rad,
+                                              self.status.mode is Mode.ALTCTL)
+        af = self.airframe
+        self.reference = self._att_sticks.step(t, dt, self._flown_sticks(), (s.x_m, s.y_m, s.z_m),
+                                               stick_limits(self.settings), self.settings.man_tilt_max_deg,
+                                               af.mass_kg * af.gravity_mps2)
 
     def _fly_follow(self, t: float, dt: float, s: MeasuredState) -> None:
         valid = self.target.valid(t)
@@ -461,7 +492,7 @@ class Commander:
         st = self.settings
         (x, y, z), yaw = self._here()
         if action not in ("speed", "home"):  # what the mode flies changes: sticks and follow start again
-            self._pos_sticks = None
+            self._pos_sticks = self._att_sticks = None
             self._follow = None if action != "follow" else self._follow
         if action == "takeoff":
             alt = getattr(request, "altitude_m", None) or st.takeoff_alt_m
@@ -509,10 +540,11 @@ class Commander:
                 self.status = replace(status, landed=False)
                 self._still_since = None
         elif on_ground and (status.mode in (Mode.AUTO_LAND, Mode.AUTO_RTL)
-                            or status.mode is Mode.AUTO_MISSION and self.mission.landing):
+                            or status.mode is Mode.AUTO_MISSION and self.mission.landing
+                            or status.mode in STICK_MODES and self.sticks is not None and self.sticks.throttle < 0):
             self._still_since = t if self._still_since is None else self._still_since
-            if t - self._still_since >= LANDED_HOLD_S:
-                mode = Mode.AUTO_MISSION if status.mode is Mode.AUTO_MISSION else Mode.AUTO_LOITER
+            if t - self._still_since >= LANDED_HOLD_S:  # (PX4's land detector: in the stick modes too)
+                mode = status.mode if status.mode in (Mode.AUTO_MISSION, *STICK_MODES) else Mode.AUTO_LOITER
                 self.status = replace(status, landed=True, mode=mode)
                 self._landed_at = t
                 self._say("landed")

@@ -28,8 +28,9 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from flightcore.control.types import Reference
-from flightmath.frames import wrap_pi
+from flightcore.control.types import AttitudeReference, Reference
+from flightcore.nav.offboard import MPC_THR_HOVER
+from flightmath.frames import quat_to_euler, wrap_pi
 
 AXIS_UNUSED = 32767  # INT16_MAX: "this axis is invalid" (MAVLink MANUAL_CONTROL)
 G_MPS2 = 9.80665
@@ -157,12 +158,16 @@ class PositionSticks:
         """Advance by dt with sticks `s`; `here` is the vehicle's position (NWU) for the locks."""
         self._horizontal(dt, s, here, lim)
         self._vertical(dt, s, here, lim)
+        self._yaw(dt, s, lim)
+        (x, y), (vx, vy), (ax, ay) = self.pos, self.vel, self.acc
+        return StickPoint(t, x, y, self.z, vx, vy, self.vz, ax, ay, self.az, self.yaw, self.yaw_rate)
+
+    def _yaw(self, dt: float, s: Sticks, lim: StickLimits) -> None:
+        """PX4's StickYaw: expo and dead zone, MPC_MAN_Y_MAX, a first-order filter of MPC_MAN_Y_TAU."""
         rate_cmd = -math.radians(lim.yaw_rate_max_dps) * expo_deadzone(s.yaw, lim.yaw_expo, lim.hold_dz)
         a = dt / (lim.yaw_tau_s + dt) if lim.yaw_tau_s > 0 else 1.0
         self.yaw_rate += a * (rate_cmd - self.yaw_rate)
         self.yaw = wrap_pi(self.yaw + self.yaw_rate * dt)
-        (x, y), (vx, vy), (ax, ay) = self.pos, self.vel, self.acc
-        return StickPoint(t, x, y, self.z, vx, vy, self.vz, ax, ay, self.az, self.yaw, self.yaw_rate)
 
     def _horizontal(self, dt: float, s: Sticks, here: tuple, lim: StickLimits) -> None:
         acc_scale = 2.0 * lim.acc_hor_mps2  # "because of drag the average acceleration is half"
@@ -225,3 +230,95 @@ def stick_limits(s) -> StickLimits:
     return StickLimits(s.vel_manual_mps, s.acc_hor_mps2, s.jerk_max_mps3, s.tilt_max_air_deg, s.hold_dz,
                        s.xy_man_expo, s.z_man_expo, s.yaw_expo, s.z_vel_up_mps, s.z_vel_down_mps, s.acc_up_mps2,
                        s.acc_down_mps2, s.man_yaw_max_dps, s.man_yaw_tau_s)
+
+
+# --- ALTCTL and STABILIZED: attitude targets (docs/control.md, "Attitude targets") -------------------------------
+
+MANTHR_MIN, THR_MAX = 0.08, 1.0  # PX4's MPC_MANTHR_MIN and MPC_THR_MAX defaults (the throttle curve's ends)
+
+
+class AttitudePoint(NamedTuple):
+    """An attitude target from the sticks at t0; `at(t)` carries the altitude and yaw on at their rates."""
+
+    t0: float
+    x: float
+    y: float
+    z: float
+    vz: float
+    az: float
+    yaw: float
+    yaw_rate: float
+    roll: float
+    pitch: float
+    thrust_n: float | None  # STABILIZED: the throttle's collective thrust; ALTCTL: None (the altitude law holds z)
+
+    def at(self, t: float) -> AttitudeReference:
+        dt = min(max(t - self.t0, 0.0), 0.1)
+        return AttitudeReference(self.x, self.y, self.z + self.vz * dt + 0.5 * self.az * dt * dt,
+                                 0.0, 0.0, self.vz + self.az * dt, 0.0, 0.0, self.az,
+                                 wrap_pi(self.yaw + self.yaw_rate * dt), self.yaw_rate, 0.0,
+                                 self.roll, self.pitch, self.thrust_n, None)
+
+
+def throttle_thrust(throttle: float, hover_thrust_n: float) -> float:
+    """PX4's stabilized throttle curve (mc_att_control, MPC_THR_CURVE 0): [−1, 0, 1] → [MPC_MANTHR_MIN,
+    MPC_THR_HOVER, MPC_THR_MAX] piecewise linear, then newtons as the offboard attitude target maps them."""
+    u = max(-1.0, min(1.0, throttle))
+    t = MPC_THR_HOVER + u * ((MPC_THR_HOVER - MANTHR_MIN) if u < 0 else (THR_MAX - MPC_THR_HOVER))
+    return hover_thrust_n * t / MPC_THR_HOVER
+
+
+def stabilized_tilt(s: Sticks, tilt_max_rad: float) -> tuple[float, float, float]:
+    """PX4's mc_att_control (generate_attitude_setpoint): the roll/pitch sticks, limited to unit length, as an
+    axis-angle tilt of up to MPC_MAN_TILT_MAX → (roll, pitch, yaw offset) in FLU/NWU (pitch forward: nose down,
+    +θ in FLU; the axis angle's own yaw is added to the yaw target, as PX4 adds it)."""
+    vx, vy = s.roll, -s.pitch  # FRD axis-angle about x (roll) and y (pitch)
+    n = math.hypot(vx, vy)
+    if n > 1.0:
+        vx, vy = vx / n, vy / n
+    vx, vy = vx * tilt_max_rad, vy * tilt_max_rad
+    angle = math.hypot(vx, vy)
+    if angle == 0.0:
+        return 0.0, 0.0, 0.0
+    k = math.sin(0.5 * angle) / angle
+    roll, pitch_frd, yaw_frd = quat_to_euler((math.cos(0.5 * angle), vx * k, vy * k, 0.0))
+    return roll, -pitch_frd, -yaw_frd
+
+
+def altitude_tilt(s: Sticks, tilt_max_rad: float) -> tuple[float, float]:
+    """PX4's ALTCTL (StickTiltXY): the sticks, limited to unit length, ask a horizontal acceleration of up to
+    tan(MPC_MAN_TILT_MAX)·g in the heading frame, flown as the tilt of the thrust vector that gives it → (roll,
+    pitch) in FLU/NWU."""
+    fwd, right = s.pitch, s.roll
+    n = math.hypot(fwd, right)
+    if n > 1.0:
+        fwd, right = fwd / n, right / n
+    k = math.tan(tilt_max_rad)
+    f, r = fwd * k, right * k  # accelerations over g
+    norm = math.sqrt(f * f + r * r + 1.0)
+    return math.asin(r / norm), math.atan2(f, 1.0)
+
+
+class AttitudeSticks:
+    """ALTCTL (`hold_altitude`: throttle → climb rate, the altitude law holds it) or STABILIZED (throttle →
+    collective thrust); roll/pitch → tilt; yaw → yaw rate. Stepped at the commander's rate."""
+
+    def __init__(self, here: tuple, velocity: tuple, yaw_rad: float, hold_altitude: bool):
+        self.axes = PositionSticks(here, velocity, yaw_rad)  # its vertical and yaw laws are ALTCTL's too
+        self.hold_altitude = hold_altitude
+
+    def step(self, t: float, dt: float, s: Sticks, here: tuple, lim: StickLimits, tilt_max_deg: float,
+             hover_thrust_n: float) -> AttitudePoint:
+        a = self.axes
+        tilt = math.radians(tilt_max_deg)
+        if self.hold_altitude:
+            a._vertical(dt, s, here, lim)
+            a._yaw(dt, s, lim)
+            roll, pitch = altitude_tilt(s, tilt)
+            return AttitudePoint(t, here[0], here[1], a.z, a.vz, a.az, a.yaw, a.yaw_rate, roll, pitch, None)
+        # STABILIZED: the raw yaw stick at MPC_MAN_Y_MAX (mc_att_control), the thrust from the throttle
+        a.yaw_rate = -math.radians(lim.yaw_rate_max_dps) * max(-1.0, min(1.0, s.yaw))
+        a.yaw = wrap_pi(a.yaw + a.yaw_rate * dt)
+        roll, pitch, dyaw = stabilized_tilt(s, tilt)
+        return AttitudePoint(t, here[0], here[1], here[2], 0.0, 0.0, wrap_pi(a.yaw + dyaw), a.yaw_rate, roll, pitch,
+                             throttle_thrust(s.throttle, hover_thrust_n))

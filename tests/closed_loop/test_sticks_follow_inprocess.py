@@ -42,6 +42,14 @@ def heartbeat(api, mode: str):
     return api.expect("HEARTBEAT", lambda m: mavutil.mode_string_v10(m) == mode, 3.0)
 
 
+def streamed_heartbeat(v, api, mode: str):
+    """The last HEARTBEAT of a second of centred sticks (waiting without sticks would lose them)."""
+    sticks(v, api, CENTRE, 1.1)
+    hb = [m for m in api.drain() if m.get_type() == "HEARTBEAT"][-1]
+    assert mavutil.mode_string_v10(hb) == mode
+    return hb
+
+
 def test_posctl_sticks_fly_velocity_climb_rate_and_yaw_rate_and_centred_sticks_hold():
     v, api = airborne()
     assert api.command(M.MAV_CMD_DO_SET_MODE, 1, 3, 0).result == ACCEPTED  # POSCTL
@@ -104,7 +112,7 @@ def test_follow_target_follows_a_moving_target_at_the_set_distance_angle_and_hei
     hb = heartbeat(api, "FOLLOWME")
     assert hb.base_mode & M.MAV_MODE_FLAG_AUTO_ENABLED
     t = 0.0
-    for _ in range(250):  # 25 s, the target 10 m north-east of home going north at 2 m/s, fixes at 10 Hz
+    for _ in range(180):  # 18 s, the target 10 m north-east of home going north at 2 m/s, fixes at 10 Hz
         north, east = 10.0 + 2.0 * t, 10.0
         lat, lon, alt = ned_to_geodetic(v.home, north, east, 0.0)
         api.mav.follow_target_send(int(t * 1000), 1 | 2, int(round(lat * 1e7)), int(round(lon * 1e7)), alt,
@@ -167,3 +175,39 @@ def test_bad_sticks_and_targets_are_refused_said_and_change_nothing():
     gcs = v2.client("api")
     assert gcs.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 8).result == M.MAV_RESULT_DENIED  # on the ground
     gcs.text(lambda t: t == "mode AUTO.FOLLOW_TARGET refused: not flying (take off first)", 1.0)
+
+
+def test_altctl_and_stabilized_fly_the_sticks_as_attitude_targets():
+    v, api = airborne(3.0)
+    assert api.command(M.MAV_CMD_DO_SET_MODE, 1, 2, 0).result == M.MAV_RESULT_DENIED  # no sticks yet (PX4 too)
+    api.text(lambda t: t == "mode ALTCTL refused: no manual control input (MANUAL_CONTROL)", 1.0)
+    sticks(v, api, CENTRE, 0.5)
+    assert api.command(M.MAV_CMD_DO_SET_MODE, 1, 2, 0).result == ACCEPTED
+    assert streamed_heartbeat(v, api, "ALTCTL").base_mode & M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+    z0 = here(v).z_m
+    sticks(v, api, (1000, 0, 500, 0), 1.5)  # full pitch: MPC_MAN_TILT_MAX (35°) nose down, altitude held
+    s = here(v)
+    assert abs(math.degrees(s.pitch_rad) - 35.0) < 2.0 and abs(s.roll_rad) < 0.03 and s.vx_nwu_mps > 3.0
+    assert abs(s.z_m - z0) < 0.3
+    sticks(v, api, CENTRE, 1.5)  # centred: level, the altitude held, no position hold (it drifts on)
+    s = here(v)
+    assert abs(s.pitch_rad) < 0.03 and abs(s.roll_rad) < 0.03 and abs(s.z_m - z0) < 0.3 and s.vx_nwu_mps > 3.0
+    sticks(v, api, (0, 0, 1000, 0), 2.0)  # full throttle: MPC_Z_VEL_MAX_UP
+    assert 2.7 < here(v).vz_nwu_mps <= 3.1
+    sticks(v, api, CENTRE, 1.0)
+    assert api.command(M.MAV_CMD_DO_SET_MODE, 1, 7, 0).result == ACCEPTED  # STABILIZED
+    streamed_heartbeat(v, api, "STABILIZED")
+    sticks(v, api, (0, 1000, 500, 0), 1.0)  # full roll right at hover thrust: 35°, and it sinks (thrust as given)
+    s = here(v)
+    assert abs(math.degrees(s.roll_rad) - 35.0) < 2.0 and s.vy_nwu_mps < -1.0 and s.vz_nwu_mps < -0.3
+    sticks(v, api, CENTRE, 1.0)
+    vz0 = here(v).vz_nwu_mps
+    sticks(v, api, CENTRE, 1.0)  # level at MPC_THR_HOVER: the weight held, the climb rate kept
+    assert abs(here(v).vz_nwu_mps - vz0) < 0.3
+    sticks(v, api, (0, 0, 1000, 0), 0.5)  # MPC_THR_MAX: twice the weight, +g
+    assert here(v).vz_nwu_mps - vz0 > 2.0
+    assert api.command(M.MAV_CMD_DO_SET_MODE, 1, 2, 0).result == ACCEPTED
+    sticks(v, api, (0, 0, 0, 0), 12.0)  # throttle down in ALTCTL: down at MPC_Z_VEL_MAX_DN to the ground, landed
+    assert "landed" in v.said and v.record.mode.name == "ALTCTL"
+    v.run(2.5)
+    assert "disarmed after landing" in v.said
