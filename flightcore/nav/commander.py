@@ -26,6 +26,7 @@ from typing import NamedTuple
 
 from flightcore.control.trajectories import Hover, Transition
 from flightcore.nav import failsafes, geofence, rally
+from flightcore.nav import orbit as orbits
 from flightcore.nav.battery import Battery
 from flightcore.nav.follow import FollowTarget, TargetFix, TargetTrack, follow_settings
 from flightcore.nav.mission_executor import MissionExecutor
@@ -100,6 +101,27 @@ class Reposition:
     point: tuple[float, float, float]
     yaw_rad: float | None = None
     speed_mps: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Orbit:
+    """DO_ORBIT (and mode ORBIT entered by DO_SET_MODE, all None): circle a centre (flightcore.nav.orbit). None
+    keeps what the orbit flies now, or, entering it, PX4's start (1 m clockwise at 1 m/s about where the vehicle
+    is, MC_ORBIT_YAW_MOD's yaw). `radius_m` is signed as MAVLink's: > 0 clockwise seen from above."""
+
+    radius_m: float | None = None
+    velocity_mps: float | None = None
+    yaw_behaviour: int | None = None  # ORBIT_YAW_BEHAVIOUR; 5 (UNCHANGED) as None
+    center_xy: tuple[float, float] | None = None  # NWU, m
+    center_z: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class SetHome:
+    """DO_SET_HOME: home at `point` (NWU, m), kept through the next arming as PX4 keeps a home set by hand; None:
+    where the vehicle is now (and set again at arming, as usual)."""
+
+    point: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,17 +201,36 @@ def _set_mode(s: Status, r: SetMode, c: Conditions) -> Decision:
         if not s.armed or s.landed:
             return Decision(s, False, f"mode {name} refused: not flying (take off first)")
         return Decision(replace(s, mode=m), True, f"mode {name}", "follow")
+    if m is Mode.ORBIT:
+        return _orbit(s, Orbit(), c)
     return Decision(s, False, f"mode {name} refused: not flown by this vehicle")
 
 
 def _reposition(s: Status, r: Reposition, c: Conditions) -> Decision:
-    if not s.armed or s.landed:
-        return Decision(s, False, "reposition refused: not flying")
+    """As PX4 takes DO_REPOSITION (with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE: commander switches to AUTO.LOITER,
+    navigator_main.cpp hands the target to Loiter::reposition): from any state, in any mode. Disarmed, only the
+    mode changes (Loiter::reposition drops a target while disarmed); armed on the ground, the vehicle takes off
+    to the target's height and goes there (FlightTask::_checkTakeoff: a setpoint above the ground is a take-off);
+    in the air — during AUTO.TAKEOFF too — it flies there and holds."""
     if not all(math.isfinite(v) for v in r.point) or r.point[2] < 0.0:
         return Decision(s, False, f"reposition refused: target {r.point} is not a point above the ground")
     if r.speed_mps is not None and not (math.isfinite(r.speed_mps) and 0.0 < r.speed_mps <= 30.0):
         return Decision(s, False, f"reposition refused: speed {r.speed_mps} m/s is outside (0, 30]")
-    return Decision(replace(s, mode=Mode.AUTO_LOITER), True, "repositioning", "goto")
+    held = replace(s, mode=Mode.AUTO_LOITER)
+    if not s.armed:
+        return Decision(held, True, "mode AUTO.LOITER (disarmed: the reposition target is dropped)", "hold")
+    return Decision(held, True, "repositioning from the ground" if s.landed else "repositioning", "goto")
+
+
+def _orbit(s: Status, r: Orbit, c: Conditions) -> Decision:
+    """PX4's commander switches to ORBIT (NAVIGATION_STATE_ORBIT) for DO_ORBIT; a multicopter flies it in the air."""
+    if not s.armed or s.landed:
+        return Decision(s, False, "orbit refused: not flying")
+    return Decision(replace(s, mode=Mode.ORBIT), True, "orbiting", "orbit")
+
+
+def _set_home(s: Status, r: SetHome, c: Conditions) -> Decision:
+    return Decision(s, True, "home set here" if r.point is None else "home set", "home")
 
 
 def _change_speed(s: Status, r: ChangeSpeed, c: Conditions) -> Decision:
@@ -208,6 +249,8 @@ RULES: dict[type, Callable[[Status, object, Conditions], Decision]] = {
     SetMode: _set_mode,
     Reposition: _reposition,
     ChangeSpeed: _change_speed,
+    Orbit: _orbit,
+    SetHome: _set_home,
 }
 
 
@@ -246,6 +289,8 @@ class Commander:
         self.status = Status()
         self.reference = Hover(0.0, 0.0, 0.0)
         self.home = (0.0, 0.0, 0.0)  # NWU; where the vehicle last armed on the ground (PX4 sets home there)
+        self._home_manual = False  # DO_SET_HOME gave it: arming keeps it (PX4's home_position.manual_home)
+        self.orbit = None  # what ORBIT flies (flightcore.nav.orbit.Orbit), while the mode is ORBIT
         self.mission.load(self.mission.items)
         self.conditions = Conditions(has_mission=bool(self.mission.items))
         self.offboard_setpoint = None  # the latest accepted offboard setpoint (flightcore.nav.offboard)
@@ -290,11 +335,13 @@ class Commander:
         if d.accepted:
             if d.status.armed and not was_armed and (self._manual_silent_s() or 0.0) > self.settings.rc_loss_s:
                 self._sticks_heard_s = self.sticks = None  # lost at arming: optional until heard again (PX4)
-            if d.status.armed and not was_armed and self.status.landed:
+            if d.status.armed and not was_armed and self.status.landed and not self._home_manual:
                 s = self._state
                 self.home = (s.x_m, s.y_m, max(s.z_m, 0.0))
             if d.status.mode is not self.status.mode:  # PX4's navigator: a mode entered flies MPC_XY_CRUISE
                 self.speed_override_mps = None
+            if self.status.mode is not Mode.ORBIT:  # a new orbit starts from PX4's defaults, not an old one's
+                self.orbit = None
             self.status = d.status
             self._act(d.action, request)
         self._say(d.reason, Severity.INFO if d.accepted else Severity.WARNING)
@@ -509,9 +556,12 @@ class Commander:
             self.reference = offboard_reference(self.offboard_setpoint, self.reference, (x, y, z), self._state,
                                                 af.mass_kg * af.gravity_mps2)
         elif action == "goto":
-            to_yaw = yaw if request.yaw_rad is None else request.yaw_rad
-            self.reference = Transition.at_speed((x, y, z), request.point, self._t,
-                                                 request.speed_mps or self.cruise_speed_mps, to_yaw)
+            self._goto(request, (x, y, z), yaw)
+        elif action == "orbit":
+            self._orbit(request)
+        elif action == "home":
+            self.home = (x, y, z) if request.point is None else tuple(request.point)
+            self._home_manual = request.point is not None
         elif action == "speed":
             self.speed_override_mps, self._speed_mode = request.speed_mps, self.status.mode
         elif action == "land":
@@ -524,6 +574,47 @@ class Commander:
             top = z if near else max(z, dz + st.rtl_alt_m)
             self.reference = _route([(x, y, z), (x, y, top), (dx, dy, top), (dx, dy, hz - 0.3)], self._t,
                                     [st.climb_speed_mps, self.cruise_speed_mps, st.land_speed_mps], yaw)
+
+    def _goto(self, request: Reposition, here: tuple, yaw: float) -> None:
+        """A straight line to the target at the cruise speed, its climb or descent within the climb speed and its
+        acceleration within PX4's MPC_ACC_HOR default (flightcore.nav.orbit.line_speed), the nose turning to the
+        yaw asked for on the way. On the ground, a target more than 0.2 m up is a take-off along that line (PX4's
+        FlightTask::_checkTakeoff); a lower one holds on the ground."""
+        st = self.settings
+        if self.status.landed and request.point[2] <= here[2] + 0.2:
+            self.reference = Hover(*here, yaw)
+            return
+        length, climb = math.dist(here, request.point), abs(request.point[2] - here[2])
+        speed = orbits.line_speed(length, climb, request.speed_mps or self.cruise_speed_mps, st.climb_speed_mps)
+        self.reference = Transition.at_speed(here, request.point, self._t, speed, yaw, request.yaw_rad)  # turning
+
+    def _orbit(self, request) -> None:
+        """ORBIT from where the reference is now (no jump), with what the request leaves unset kept from the orbit
+        flown now or, entering, PX4's start (FlightTaskOrbit::activate / applyCommandParameters)."""
+        st, prev = self.settings, self.orbit
+        r = request if isinstance(request, Orbit) else Orbit()
+        ref = self.reference.at(self._t)
+        here = (ref.x_m, ref.y_m, ref.z_m)
+        radius = r.radius_m if r.radius_m is not None else \
+            (prev.signed_radius_m if prev else orbits.DEFAULT_RADIUS_M)
+        speed = r.velocity_mps if r.velocity_mps is not None else \
+            (abs(prev.velocity_mps) if prev else orbits.DEFAULT_VELOCITY_MPS)
+        asked = math.copysign(1.0, radius) * speed
+        radius_m, velocity = orbits.sanitize(abs(radius), asked, st.orbit_radius_max_m)
+        yb = r.yaw_behaviour if r.yaw_behaviour is not None else \
+            (prev.yaw_behaviour if prev else int(st.orbit_yaw_mode))
+        cx, cy = r.center_xy if r.center_xy is not None else (prev.center[:2] if prev else here[:2])
+        cz = r.center_z if r.center_z is not None else (prev.center[2] if prev else here[2])
+        self.orbit = orbits.Orbit.start(here, ref.yaw_rad, self._t, (cx, cy, cz), radius_m, velocity, yb,
+                                        st.cruise_speed_mps, st.climb_speed_mps)
+        self.reference = self.orbit
+        turn = "clockwise" if velocity > 0 else "counter-clockwise"
+        if abs(velocity) < abs(asked) - 1e-3:  # PX4 lowers it without a word; we say it
+            self._say(f"orbit: {abs(asked):g} m/s lowered to {abs(velocity):.2f} m/s (at most "
+                      f"{orbits.VELOCITY_MAX_MPS:g} m/s, v^2/r below {orbits.ACCELERATION_MAX_MPS2:g} m/s^2)",
+                      Severity.NOTICE)
+        self._say(f"orbit: {radius_m:g} m {turn} at {abs(velocity):.2f} m/s, yaw "
+                  f"{orbits.YAW_BEHAVIOURS.get(yb, orbits.YAW_BEHAVIOURS[0])}")
 
     def _hold_reference(self):
         """Hold where the reference is now (not where the vehicle is): no jump in what the controllers see."""

@@ -37,6 +37,9 @@ class FlightSettings:
     battery_low: float = _param("BAT_LOW_THR", 0.15)  # share of the charge
     battery_critical: float = _param("BAT_CRIT_THR", 0.07)
     battery_drain_s: float = _param("SIM_BAT_DRAIN", 600.0)  # the simulated battery, drained at hover
+    # Orbit (flightcore.nav.orbit): PX4's FlightTaskOrbit parameters.
+    orbit_radius_max_m: float = _param("MC_ORBIT_RAD_MAX", 1000.0)
+    orbit_yaw_mode: int = _param("MC_ORBIT_YAW_MOD", 0)  # ORBIT_YAW_BEHAVIOUR when the command leaves it
     # Manual control (flightcore.nav.sticks) and its loss (the "manual control lost" failsafe row).
     rc_loss_s: float = _param("COM_RC_LOSS_T", 0.5)
     rc_loss_action: int = _param("NAV_RCL_ACT", 2)  # 1 hold, 2 return, 3 land

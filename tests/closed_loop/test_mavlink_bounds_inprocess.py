@@ -259,11 +259,6 @@ def test_set_message_interval_refuses_nan_inf_and_heartbeat_and_keeps_the_rate(f
     assert 39 <= kinds.count("ATTITUDE") <= 41 and kinds.count("HEARTBEAT") == 2  # the rates as they were
 
 
-def test_do_orbit_is_unsupported(flying):
-    v, api = flying
-    assert api.command(M.MAV_CMD_DO_ORBIT, 5.0, 1.0, 0, NAN, NAN, NAN, NAN).result == M.MAV_RESULT_UNSUPPORTED
-
-
 # --- every command, any parameters: exactly one ACK ------------------------------------------------------------
 
 # Each handled command with parameters it would take (then one parameter at a time made absurd), in an order that

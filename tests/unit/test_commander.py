@@ -12,7 +12,9 @@ from flightcore.nav.commander import (
     Commander,
     Conditions,
     Disarm,
+    Orbit,
     Reposition,
+    SetHome,
     SetMode,
     Status,
     Takeoff,
@@ -62,7 +64,15 @@ def test_px4_custom_mode_encoding_round_trips():
     (FLYING, Reposition((1.0, 2.0, 3.0)), True, "repositioning"),
     (FLYING, Reposition((1.0, 2.0, -1.0)), False, "above the ground"),
     (FLYING, Reposition((1.0, 2.0, 3.0), speed_mps=99.0), False, "speed"),
-    (GROUND, Reposition((1.0, 2.0, 3.0)), False, "not flying"),
+    (GROUND, Reposition((1.0, 2.0, 3.0)), True, "target is dropped"),  # PX4: Hold, the target not kept
+    (Status(True, Mode.AUTO_LOITER, True), Reposition((1.0, 2.0, 3.0)), True, "from the ground"),
+    (Status(True, Mode.AUTO_TAKEOFF, False), Reposition((1.0, 2.0, 3.0)), True, "repositioning"),
+    (Status(True, Mode.ORBIT, False), Reposition((1.0, 2.0, 3.0)), True, "repositioning"),
+    (FLYING, Orbit(5.0), True, "orbiting"),
+    (FLYING, SetMode(Mode.ORBIT), True, "orbiting"),
+    (Status(True, Mode.AUTO_LOITER, True), Orbit(5.0), False, "not flying"),
+    (GROUND, SetHome(None), True, "home set here"),
+    (FLYING, SetHome((1.0, 2.0, 0.0)), True, "home set"),
 ])
 def test_rules(status, request_, accepted, words):
     d = decide(status, request_)

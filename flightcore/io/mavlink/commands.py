@@ -19,7 +19,8 @@ from pymavlink.dialects.v20 import common as M
 
 from flightcore.io.mavlink.streams import NAMES_BY_ID
 from flightcore.nav import bounds, geofence
-from flightcore.nav.commander import Arm, ChangeSpeed, Disarm, Reposition, SetMode, Takeoff
+from flightcore.nav import orbit as orbits
+from flightcore.nav.commander import Arm, ChangeSpeed, Disarm, Orbit, Reposition, SetHome, SetMode, Takeoff
 from flightmath.frames import ned_to_nwu, wrap_pi, yaw_ned_to_nwu
 from flightmath.geo import Home, geodetic_to_ned
 from flightproto.modes import Mode, mode_from_px4
@@ -28,6 +29,7 @@ from flightproto.statustext import Severity
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: arm or disarm whatever the checks say
 ACCEPTED, DENIED, UNSUPPORTED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED
 FAILED = M.MAV_RESULT_FAILED
+CHANGE_MODE = M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE  # DO_REPOSITION param2's one bit (PX4 takes nothing else)
 
 
 class CommandArgs(NamedTuple):
@@ -75,6 +77,9 @@ class Commands:
             M.MAV_CMD_NAV_LAND: lambda p: self._decided(SetMode(Mode.AUTO_LAND)),
             M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda p: self._decided(SetMode(Mode.AUTO_RTL)),
             M.MAV_CMD_DO_REPOSITION: self.reposition,
+            M.MAV_CMD_DO_ORBIT: self.orbit,
+            M.MAV_CMD_NAV_LOITER_UNLIM: self.loiter_unlim,
+            M.MAV_CMD_DO_SET_HOME: self.set_home,
             M.MAV_CMD_DO_CHANGE_SPEED: self.change_speed,
             M.MAV_CMD_MISSION_START: self.mission_start,
             M.MAV_CMD_DO_SET_MISSION_CURRENT: self.set_mission_current,
@@ -138,14 +143,20 @@ class Commands:
     def reposition(self, p: CommandArgs) -> Result:
         """As PX4's navigator reads DO_REPOSITION: lat/lon NaN (or COMMAND_INT's INT32_MAX) stay where the vehicle
         is horizontally, altitude NaN at its height, yaw NaN on its heading, speed NaN or ≤ 0 at the cruise speed
-        — all NaN holds here (QGroundControl's Pause). What is given is checked; what is kept is where it is."""
+        — all NaN holds here (QGroundControl's Pause). What is given is checked; what is kept is where it is.
+        param2 must be MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, as PX4's commander takes it (Commander.cpp: without
+        the bit, or with any other, UNSUPPORTED); then it is taken in every state (flightcore.nav.commander)."""
+        flags = p.p2
+        if not (math.isfinite(flags) and 0.0 <= flags < 2.0**32) or int(flags) != CHANGE_MODE:
+            return UNSUPPORTED, (f"reposition refused: param2 {flags:g} is not MAV_DO_REPOSITION_FLAGS_CHANGE_MODE"
+                                 " (1): a reposition switches to Hold")
         record = self.latest()
         if record is None:
             return DENIED, "reposition refused: no position estimate yet"
         here = record.measured
         limits = self.limits()
         xy, problem = self._target_xy(p, (here.x_m, here.y_m), limits)
-        z = here.z_m
+        z = max(here.z_m, 0.0)  # on the ground the estimate may read a little below it
         if problem is None and not math.isnan(p.z):
             z = p.z - self.origin.alt_m
             problem = bounds.finite("altitude", p.z, "m") or bounds.altitude(z, limits)
@@ -174,6 +185,70 @@ class Commands:
             return None, problem
         x, y, _ = ned_to_nwu(geodetic_to_ned(self.origin, lat, lon, self.origin.alt_m))
         return (x, y), bounds.horizontal((x, y), limits)
+
+    def loiter_unlim(self, p: CommandArgs) -> Result:
+        """NAV_LOITER_UNLIM as a command: hold at lat/lon/alt (each NaN: where the vehicle is), param4 the yaw in
+        degrees (NaN: keep it) — flown as DO_REPOSITION with CHANGE_MODE flies it (AUTO.LOITER there), which is how
+        PX4 flies the same item in a mission. PX4's commander answers the command itself UNSUPPORTED."""
+        yaw_rad = math.radians(p.p4) if math.isfinite(p.p4) else p.p4
+        result, reason = self.reposition(p._replace(p1=-1.0, p2=float(CHANGE_MODE), p4=yaw_rad))
+        return result, reason.replace("reposition refused", "loiter refused", 1)
+
+    def orbit(self, p: CommandArgs) -> Result:
+        """DO_ORBIT as PX4's FlightTaskOrbit reads it (applyCommandParameters): param1 the radius, its sign the
+        direction (> 0 clockwise), |r| within [1, MC_ORBIT_RAD_MAX]; param2 the speed (m/s; clipped to 10 m/s and
+        to v^2/r < 2 m/s^2 as PX4 clips it); param3 ORBIT_YAW_BEHAVIOUR (5: unchanged); x/y/z the centre (lat,
+        lon, altitude AMSL). NaN keeps the orbit's own (entering: 1 m, 1 m/s, MC_ORBIT_YAW_MOD, the centre where
+        the vehicle is). Unlike PX4, which takes a bad radius and then flies its failsafe task, a radius of 0,
+        an infinite one or one out of range is refused and the vehicle flies on what it flew."""
+        record = self.latest()
+        if record is None:
+            return DENIED, "orbit refused: no position estimate yet"
+        top = self.commander.settings.orbit_radius_max_m
+        radius = velocity = yaw = xy = z = None
+        if not math.isnan(p.p1):
+            if not (math.isfinite(p.p1) and orbits.RADIUS_MIN_M <= abs(p.p1) <= top):
+                return DENIED, (f"orbit refused: radius {p.p1:g} m is outside [{orbits.RADIUS_MIN_M:g}, {top:g}] "
+                                "(MC_ORBIT_RAD_MAX; its sign is the direction)")
+            radius = p.p1
+        if not math.isnan(p.p2):
+            if not math.isfinite(p.p2):
+                return DENIED, f"orbit refused: {bounds.finite('velocity', p.p2, 'm/s')}"
+            velocity = p.p2
+        if not math.isnan(p.p3):
+            if not (math.isfinite(p.p3) and p.p3 == round(p.p3) and 0 <= p.p3 <= orbits.UNCHANGED):
+                return DENIED, f"orbit refused: yaw behaviour {p.p3:g} is not one of 0..5 (ORBIT_YAW_BEHAVIOUR)"
+            yaw = None if int(p.p3) == orbits.UNCHANGED else int(p.p3)
+        limits = self.limits()
+        lat, lon = p.lat_lon()
+        if not (math.isnan(lat) or math.isnan(lon)):
+            xy, problem = self._target_xy(p, (record.measured.x_m, record.measured.y_m), limits)
+            if problem:
+                return DENIED, f"orbit refused: centre {problem}"
+        if not math.isnan(p.z):
+            z = p.z - self.origin.alt_m
+            problem = bounds.finite("altitude", p.z, "m") or bounds.altitude(z, limits)
+            if problem:
+                return DENIED, f"orbit refused: {problem}"
+        return self._decided(Orbit(radius, velocity, yaw, xy, z))
+
+    def set_home(self, p: CommandArgs) -> Result:
+        """DO_SET_HOME as PX4's commander takes it: param1 > 0.5 home here; else lat/lon/alt (AMSL), all three
+        finite (else DENIED). A home on Earth within 10 km of the local origin and 500 m of its height (ours: the
+        local frame is flat); HOME_POSITION goes out at once."""
+        if math.isfinite(p.p1) and p.p1 > 0.5:
+            return self._decided(SetHome(None))
+        lat, lon = p.lat_lon()
+        if not all(math.isfinite(v) for v in (lat, lon, p.z)):
+            return DENIED, "set home refused: latitude, longitude and altitude must all be given (or param1 1: here)"
+        problem = bounds.lat_lon(lat, lon)
+        if problem:
+            return DENIED, f"set home refused: {problem}"
+        x, y, z = ned_to_nwu(geodetic_to_ned(self.origin, lat, lon, p.z))
+        if math.hypot(x, y) > bounds.MAX_DISTANCE_M or abs(z) > bounds.MAX_ALTITUDE_M:
+            return DENIED, (f"set home refused: {math.hypot(x, y):.0f} m from the local origin and {z:.0f} m above "
+                            f"it, beyond {bounds.MAX_DISTANCE_M:g} m / {bounds.MAX_ALTITUDE_M:g} m")
+        return self._decided(SetHome((x, y, z)))
 
     def change_speed(self, p: CommandArgs) -> Result:
         """param2 the speed (m/s), for this flight's mode: no parameter changes. As PX4's navigator reads it, any
