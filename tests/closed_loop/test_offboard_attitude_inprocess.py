@@ -9,6 +9,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 from vehicle_harness import InProcessVehicle
 
+from flightcore.io.mavlink import setpoints
 from flightmath.frames import euler_to_quat
 
 NAN7 = (0, 0, 0, math.nan, math.nan, math.nan, math.nan)
@@ -53,13 +54,14 @@ def test_body_rate_targets_turn_the_vehicle_at_that_rate(controller):
     api = v.client("api")
     take_off(v, api)
     yaw0 = v.state.yaw_rad
-    stream(v, api, 2.0, ATTITUDE_IGNORED, rates=(0.0, 0.0, 0.5))  # 0.5 rad/s about FRD z: clockwise from above
+    stream(v, api, 1.2, ATTITUDE_IGNORED, rates=(0.0, 0.0, 0.5))  # 0.5 rad/s about FRD z: clockwise from above
     turned = -math.remainder(v.state.yaw_rad - yaw0, 2 * math.pi)  # NWU yaw is counter-clockwise
-    assert turned == pytest.approx(1.0, abs=0.15)
+    assert v.state.r_radps == pytest.approx(-0.5, abs=0.05) and 0.4 < turned < 0.7  # FLU z: −0.5 rad/s
     assert abs(v.state.roll_rad) < 0.05 and abs(v.state.pitch_rad) < 0.05 and v.state.z_m > 1.5
 
 
-def test_bad_attitude_targets_are_refused_said_and_the_last_good_one_flies_on():
+def test_bad_attitude_targets_are_refused_said_and_the_last_good_one_flies_on(monkeypatch):
+    monkeypatch.setattr(setpoints, "SAY_EVERY_US", 0)  # each said (the once-a-second limit: test_mavlink_face_…)
     v = InProcessVehicle()
     api = v.client("api")
     take_off(v, api)
@@ -73,9 +75,10 @@ def test_bad_attitude_targets_are_refused_said_and_the_last_good_one_flies_on():
            (RATES_IGNORED | 0b0100_0000, level, (0, 0, 0), 0.5, "thrust is ignored"),
            (ATTITUDE_IGNORED | 0b0000_0011, level, (0, 0, 0), 0.5, "ignores the attitude and the roll/pitch")]
     for n, (mask, q, rates, thrust, why) in enumerate(bad, start=1):
+        before = v.commander.offboard_setpoint
         api.mav.set_attitude_target_send(0, v.sysid, 1, mask, q, *rates, thrust)
         assert why in api.text(lambda t: t.startswith("rejected: offboard attitude"), timeout_s=0.5)
-        assert v.face.setpoints.rejected == n
-        stream(v, api, 1.02, RATES_IGNORED, level, enter=False)  # the good stream goes on (and the text may again)
+        assert v.face.setpoints.rejected == n and v.commander.offboard_setpoint is before  # not flown
+        stream(v, api, 0.2, RATES_IGNORED, level, enter=False)  # the good stream goes on
     assert v.commander.status.mode.name == "OFFBOARD"
     assert abs(v.state.roll_rad) < 0.02 and abs(v.state.pitch_rad) < 0.02

@@ -8,6 +8,8 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 from vehicle_harness import InProcessVehicle
 
+from flightcore.io.mavlink import setpoints
+
 NAN7 = (0, 0, 0, math.nan, math.nan, math.nan, math.nan)
 POS, VEL, ACC = 0b000_000_111, 0b000_111_000, 0b111_000_000  # the ignore bits of each vector
 YAW, YAW_RATE, FORCE = 1 << 10, 1 << 11, 1 << 9
@@ -96,7 +98,8 @@ def test_acceleration_alone_is_flown_as_an_acceleration():
     assert vx - vx0 == pytest.approx(1.5, abs=0.35) and abs(vy) < 0.2 and abs(vz) < 0.3
 
 
-def test_bad_setpoints_in_body_frames_are_refused_said_and_the_last_good_one_flies_on():
+def test_bad_setpoints_in_body_frames_are_refused_said_and_the_last_good_one_flies_on(monkeypatch):
+    monkeypatch.setattr(setpoints, "SAY_EVERY_US", 0)  # each said (the once-a-second limit: test_mavlink_face_…)
     v, api = facing_east()
     good = (M.MAV_FRAME_LOCAL_NED, VEL | ACC | YAW_RATE)
     bad = [((M.MAV_FRAME_BODY_NED, POS | ACC | YAW), {"vel": (math.nan, 0, 0)}, "velocity (nan"),
@@ -105,9 +108,10 @@ def test_bad_setpoints_in_body_frames_are_refused_said_and_the_last_good_one_fli
            ((M.MAV_FRAME_LOCAL_ENU, VEL | ACC | YAW_RATE), {"pos": (1, 0, 0)}, "frame 4 is not supported"),
            ((M.MAV_FRAME_BODY_NED, POS | VEL | YAW | FORCE), {"acc": (1, 0, 0)}, "force setpoints are not")]
     for n, (args, fields, why) in enumerate(bad, start=1):
+        before = v.commander.offboard_setpoint
         send(v, api, *args, **fields)
         assert why in api.text(lambda t: t.startswith("rejected: offboard"), timeout_s=0.5)
-        assert v.face.setpoints.rejected == n
-        stream(v, api, 1.05, *good, pos=(0, 0, -3), yaw=math.pi / 2)  # the good stream goes on
+        assert v.face.setpoints.rejected == n and v.commander.offboard_setpoint is before  # not flown
+        stream(v, api, 0.2, *good, pos=(0, 0, -3), yaw=math.pi / 2)  # the good stream goes on
     assert v.commander.status.mode.name == "OFFBOARD"
     assert (v.state.x_m, v.state.y_m, v.state.z_m) == pytest.approx((0, 0, 3), abs=0.1)
