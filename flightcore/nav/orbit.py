@@ -41,7 +41,7 @@ ACCELERATION_MAX_MPS2 = 2.0
 DEFAULT_RADIUS_M = RADIUS_MIN_M  # what FlightTaskOrbit::activate starts with, kept where the command gives NaN
 DEFAULT_VELOCITY_MPS = 1.0
 ON_CIRCLE_M = 1.0  # FlightTaskOrbit's _horizontal_acceptance_radius: nearer the circle, no approach is flown
-TANGENTIAL_ACC_MPS2 = 1.0  # the peak of the speed blend-in along the circle
+TANGENTIAL_ACC_MPS2 = 2.0  # the peak of the speed blend-in along the circle (PX4: MPC_ACC_HOR, 3 m/s²)
 AUTO_ACC_MPS2 = 3.0  # PX4's MPC_ACC_HOR default: the largest acceleration of an approach line
 
 
