@@ -436,10 +436,8 @@ class Commander:
         """The failsafe table (flightcore.nav.failsafes) on what the vehicle knows now; its outcomes applied."""
         st, b = self.status, self.battery
         hx, hy, hz = self.home
-        cfg = self.settings
-        outside = bool(self.fence or cfg.fence_predict) and geofence.breached(
-            self.fence, (s.x_m, s.y_m, s.z_m), (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps), self.home,
-            cfg.fence_radius_m, cfg.fence_height_m, bool(cfg.fence_predict))
+        outside = bool(self.fence or self.settings.fence_predict) and geofence.breached(
+            self.fence, (s.x_m, s.y_m, s.z_m), (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps), self.home, self.settings)
         facts = failsafes.Facts(
             flying=st.armed and not st.landed, offboard_mode=st.mode is Mode.OFFBOARD,
             battery_remaining=b.remaining, battery_percent=b.percent,

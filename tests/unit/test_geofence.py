@@ -9,6 +9,7 @@ from pymavlink.dialects.v20 import common as M
 from flightcore.nav import geofence as G
 from flightcore.nav import rally
 from flightcore.nav.mission import WireItem
+from flightcore.nav.settings import FlightSettings
 from flightmath.geo import DEFAULT_HOME, ned_to_geodetic
 
 SQUARE = G.Polygon(((10.0, 10.0), (10.0, -10.0), (-10.0, -10.0), (-10.0, 10.0)), True)
@@ -128,17 +129,22 @@ def test_gf_predict_tests_where_the_vehicle_would_stop():
     fence = G.Fence((SQUARE,))
     at_rest_near_edge = ((9.0, 0.0, 5.0), (0.0, 0.0, 0.0))
     fast_to_edge = ((5.0, 0.0, 5.0), (5.0, 0.0, 0.0))
-    assert not G.breached(fence, *at_rest_near_edge, (0, 0, 0), 0.0, 0.0, predict=False)
-    assert not G.breached(fence, *fast_to_edge, (0, 0, 0), 0.0, 0.0, predict=False)
-    assert G.breached(fence, *fast_to_edge, (0, 0, 0), 0.0, 0.0, predict=True)
+    off, on = FlightSettings(), FlightSettings(fence_predict=1)
+    assert not G.breached(fence, *at_rest_near_edge, (0, 0, 0), off)
+    assert not G.breached(fence, *fast_to_edge, (0, 0, 0), off)
+    assert G.breached(fence, *fast_to_edge, (0, 0, 0), on)
     # PX4's model starts the stop at MPC_ACC_HOR_MAX still speeding up: 1 m/s stops 8.2 m (+ 0.2 m) further on.
     assert G.braking_distance_m(1.0, 5.0, 3.0, 4.0) == pytest.approx(8.237, abs=0.01)
-    assert not G.breached(fence, (5.0, 0.0, 5.0), (-1.0, 0.0, 0.0), (0, 0, 0), 0.0, 0.0, predict=True)  # away
+    assert not G.breached(fence, (5.0, 0.0, 5.0), (-1.0, 0.0, 0.0), (0, 0, 0), on)  # away
     assert G.predicted_point((1.0, 2.0, 3.0), (0.0, 0.0, 0.0)) == (1.0, 2.0, 3.0)  # at rest: where it is
     x, y, z = G.predicted_point((0.0, 0.0, 5.0), (0.0, -4.0, 2.0))
     assert x == pytest.approx(0.0) and y < -4.0 * G.CHECK_INTERVAL_S and z > 5.0
     # The distance limits move to the predicted point too: 8 m from home, climbing towards a 10 m ceiling.
-    assert G.breached(G.NO_FENCE, (0.0, 0.0, 8.0), (0.0, 0.0, 3.0), (0, 0, 0), 0.0, 10.0, predict=True)
+    assert G.breached(G.NO_FENCE, (0.0, 0.0, 8.0), (0.0, 0.0, 3.0), (0, 0, 0), FlightSettings(
+        fence_predict=1, fence_height_m=10.0))
+    # MPC_ACC_HOR is read: a harder brake (under MPC_ACC_HOR_MAX, where the stop starts) stops sooner.
+    soft, hard = (G.predicted_point((0, 0, 0), (2.0, 0, 0), acc_hor=a)[0] for a in (2.0, 4.0))
+    assert hard < soft
 
 
 def test_a_target_outside_is_refused_while_gf_action_acts():
