@@ -165,6 +165,21 @@ def test_a_polygon_breach_is_flown_as_gf_action_says(vehicle, action, mode, text
         assert math.hypot(vehicle.state.x_m, vehicle.state.y_m) < 0.5
 
 
+def test_gf_predict_breaches_before_the_fence_is_reached(vehicle):
+    """GF_PREDICT 1: PX4 tests where the vehicle would stop — with its braking model (from MPC_ACC_HOR_MAX, still
+    speeding up) a vehicle at 2 m/s stops ~12 m on — so a reposition 6 m towards a 10 m edge is a breach on the way."""
+    api = vehicle.client("api")
+    home = home_of(api)
+    assert upload(api, fence_items(home, [SQUARE]), FENCE) == M.MAV_MISSION_ACCEPTED
+    api.set_param("GF_PREDICT", 1, int32=True)
+    take_off(api)
+    vehicle.run(2.0)
+    assert reposition(api, home, 6.0, 0.0).result == M.MAV_RESULT_ACCEPTED  # the target is inside
+    assert api.text(lambda t: t.startswith("geofence"), timeout_s=10) == "geofence breached: holding"
+    assert vehicle.state.x_m < 6.0  # announced well inside the fence
+    api.expect("HEARTBEAT", lambda m: mavutil.mode_string_v10(m) == "LOITER", timeout_s=2)
+
+
 def test_rtl_goes_to_the_nearest_rally_point(vehicle):
     api = vehicle.client("api")
     home = home_of(api)
