@@ -82,3 +82,20 @@ def test_bad_attitude_targets_are_refused_said_and_the_last_good_one_flies_on(mo
         stream(v, api, 0.2, RATES_IGNORED, level, enter=False)  # the good stream goes on
     assert v.commander.status.mode.name == "OFFBOARD"
     assert abs(v.state.roll_rad) < 0.02 and abs(v.state.pitch_rad) < 0.02
+
+
+def test_px4pid_back_from_an_attitude_target_to_a_position_asks_no_derivative_kick():
+    """Its velocity derivative runs on during the attitude target: no stale difference spikes the first tick back."""
+    v = InProcessVehicle(controller="px4pid")
+    api = v.client("api")
+    take_off(v, api)
+    stream(v, api, 2.0, RATES_IGNORED, euler_to_quat(math.radians(10.0), 0.0, 0.0), thrust=0.5)  # 3 m/s east
+    m = v.record.measured
+    api.mav.set_position_target_local_ned_send(0, v.sysid, 1, M.MAV_FRAME_LOCAL_NED, 0b0000_1111_1111_1000,
+                                               m.x_m, -m.y_m, -m.z_m, 0, 0, 0, 0, 0, 0, 0, 0)
+    asked = []
+    for _ in range(30):
+        v.tick()
+        asked.append(max(abs(a) for a in v.record.attitude_sp[:2]))
+    assert v.commander.reference.sp.position is not None  # the position setpoint is flown
+    assert math.degrees(max(asked)) < 40.0  # the velocity error's own ask; a stale derivative saturates at 45°

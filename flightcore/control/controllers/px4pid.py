@@ -154,15 +154,18 @@ class Px4PidController:
         self.attitude_sp = (roll_sp, pitch_sp, psi)
         cf, sf = math.cos(s.roll_rad), math.sin(s.roll_rad)
         ct, st = math.cos(s.pitch_rad), math.sin(s.pitch_rad)
+        # The velocity derivative filter runs on, so that a return to the position path finds it current.
+        vel = (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps)
+        if self.prev_vel is None:
+            self.prev_vel = vel
+        for i in range(3):
+            self.dvel[i] = self.dvel[i] + alpha * ((vel[i] - self.prev_vel[i]) / dt - self.dvel[i])
+        self.prev_vel = vel
         if ref.thrust_n is not None:
             thrust = ref.thrust_n
         else:  # the vertical loops alone, as in update (PX4's ALTCTL), with the thrust projected on the body axis
             vz = ref.vz_mps + k.mpc_z_p * (ref.z_m - s.z_m)
             vz = min(max(vz, -k.mpc_z_vel_max_dn), k.mpc_z_vel_max_up)
-            if self.prev_vel is None:
-                self.prev_vel = (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps)
-            self.dvel[2] = self.dvel[2] + alpha * ((s.vz_nwu_mps - self.prev_vel[2]) / dt - self.dvel[2])
-            self.prev_vel = (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps)
             ez = vz - s.vz_nwu_mps
             self.vel_int[2] = self.vel_int[2] + ez * dt * run
             az = ref.az_mps2 + k.mpc_z_vel_p * ez + k.mpc_z_vel_i * self.vel_int[2] - k.mpc_z_vel_d * self.dvel[2]
