@@ -130,6 +130,10 @@ def test_a_mission_and_a_reposition_that_leave_the_fence_are_refused(vehicle):
     assert upload(c, fence_items(home, [SQUARE]), FENCE) == M.MAV_MISSION_ACCEPTED
     inside = [item(0, M.MAV_CMD_NAV_TAKEOFF, z=3.0, home=home), item(1, M.MAV_CMD_NAV_WAYPOINT, 5.0, 5.0, 3.0, home)]
     assert upload(c, inside) == M.MAV_MISSION_ACCEPTED
+    # A region of interest outside is no place flown to: PX4's item_contains_position leaves it out.
+    roi = item(2, M.MAV_CMD_DO_SET_ROI_LOCATION, 40.0, 0.0, 0.0, home)
+    assert upload(c, inside + [roi]) == M.MAV_MISSION_ACCEPTED
+    assert upload(c, inside) == M.MAV_MISSION_ACCEPTED
     leaves = inside + [item(2, M.MAV_CMD_NAV_WAYPOINT, 25.0, 0.0, 3.0, home)]
     assert upload(c, leaves) == M.MAV_MISSION_DENIED
     assert c.text(lambda t: "mission refused" in t) == "mission refused: Geofence violation for waypoint 3"

@@ -37,7 +37,7 @@ from typing import NamedTuple
 from pymavlink.dialects.v20 import common as M
 
 from flightcore.nav import geofence, rally
-from flightcore.nav.mission import MAX_ITEMS, Rejection, WireItem, parse_item, parse_mission
+from flightcore.nav.mission import MAX_ITEMS, POSITION_KINDS, Rejection, WireItem, parse_item, parse_mission
 from flightmath.geo import Home
 from flightproto.modes import Mode
 from flightproto.statustext import Severity
@@ -287,8 +287,9 @@ class Missions:
         items, refused = parse_mission(wires, self.origin, *self._fences())
         if refused is not None:
             return refused
-        for w, it in zip(wires, items, strict=True):  # PX4's feasibility check: every position inside the fence
-            if it.xy is not None and geofence.target_problem(self.commander.fence, it.xy):
+        for w, it in zip(wires, items, strict=True):  # PX4's feasibility check: every place flown to in the fence
+            if it.kind in POSITION_KINDS and it.xy is not None and geofence.target_problem(self.commander.fence,
+                                                                                          it.xy):
                 return Rejection(M.MAV_MISSION_DENIED, f"Geofence violation for waypoint {w.seq + 1}")
         self.commander.load_mission(items)
         self.report()
