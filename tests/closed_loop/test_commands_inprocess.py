@@ -106,19 +106,19 @@ def test_disarmed_a_reposition_only_switches_to_hold():
     assert v.commander.status.landed and v.state.z_m < 0.05
 
 
-@pytest.mark.parametrize("flags", [0, 2, 3, -1, NAN])
-def test_a_reposition_without_the_change_mode_flag_is_unsupported_as_in_px4(flags):
+def test_a_reposition_without_the_change_mode_flag_is_unsupported_as_in_px4():
     v = InProcessVehicle()
     api = v.client("api")
     take_off(v, api)
     assert api.command(M.MAV_CMD_DO_SET_MODE, 1, 3, 0).result == ACCEPTED  # POSCTL
-    before = where(v)
     lat, lon = geo(v, 5.0, 0.0)
-    text = refused(api, M.MAV_CMD_DO_REPOSITION, -1, flags, 0, NAN, lat, lon, NAN, starts="reposition refused",
-                   result=UNSUPPORTED)
-    assert "MAV_DO_REPOSITION_FLAGS_CHANGE_MODE" in text
-    v.run(1.0)
-    assert math.dist(before, where(v)) < 0.05 and mode(api)[0] == custom_mode(Mode.POSCTL)
+    for flags in (0, 2, 3, -1, NAN):
+        before = where(v)
+        text = refused(api, M.MAV_CMD_DO_REPOSITION, -1, flags, 0, NAN, lat, lon, NAN, starts="reposition refused",
+                       result=UNSUPPORTED)
+        assert "MAV_DO_REPOSITION_FLAGS_CHANGE_MODE" in text
+        v.run(0.5)
+        assert math.dist(before, where(v)) < 0.05 and mode(api)[0] == custom_mode(Mode.POSCTL)
 
 
 # --- DO_ORBIT ---------------------------------------------------------------------------------------------------
