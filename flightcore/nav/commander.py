@@ -32,7 +32,6 @@ from flightcore.nav.follow import FollowTarget, TargetFix, TargetTrack, follow_s
 from flightcore.nav.mission_executor import MissionExecutor
 from flightcore.nav.offboard import offboard_reference
 from flightcore.nav.settings import FlightSettings
-from flightcore.nav.sticks import CENTRED, PositionSticks, Sticks, stick_limits
 from flightcore.nav.sticks import CENTRED, AttitudeSticks, PositionSticks, Sticks, stick_limits
 from flightmath.airframe import Airframe
 from flightmath.state import MeasuredState
@@ -309,12 +308,6 @@ class Commander:
         self.sticks: Sticks | None = None  # the latest MANUAL_CONTROL (flightcore.nav.sticks); None: none heard
         self._sticks_heard_s: float | None = None
         self._pos_sticks: PositionSticks | None = None  # POSCTL flying the sticks (made at the first update)
-        self.target = TargetTrack()  # FOLLOW_TARGET's fixes (flightcore.nav.follow)
-        self._follow: FollowTarget | None = None
-        self._target_said: bool | None = None  # in AUTO.FOLLOW_TARGET: whether "target …" was said valid
-        self.sticks: Sticks | None = None  # the latest MANUAL_CONTROL (flightcore.nav.sticks); None: none heard
-        self._sticks_heard_s: float | None = None
-        self._pos_sticks: PositionSticks | None = None  # POSCTL flying the sticks (made at the first update)
         self._att_sticks: AttitudeSticks | None = None  # ALTCTL or STABILIZED (made at the first update)
         self.target = TargetTrack()  # FOLLOW_TARGET's fixes (flightcore.nav.follow)
         self._follow: FollowTarget | None = None
@@ -374,19 +367,6 @@ class Commander:
         self.sticks, self._sticks_heard_s = sticks, t_s
         if not self.conditions.manual_ok:
             self.conditions = replace(self.conditions, manual_ok=True)
-
-    def _manual_silent_s(self) -> float | None:
-        return None if self._sticks_heard_s is None else self._t - self._sticks_heard_s
-
-    def follow_target(self, fix: TargetFix) -> None:
-        """A FOLLOW_TARGET (checked by flightcore.io.mavlink.manual), in NWU from home: the target estimate takes
-        it whatever the mode (AUTO.FOLLOW_TARGET flies it)."""
-        self.target.take(fix, self.settings.follow_responsiveness)
-
-    def manual(self, sticks: Sticks, t_s: float) -> None:
-        """A MANUAL_CONTROL (checked by flightcore.io.mavlink.manual) heard at simulated time t_s: POSCTL flies it
-        from the next update; its silence is the manual control loss failsafe's."""
-        self.sticks, self._sticks_heard_s = sticks, t_s
 
     def _manual_silent_s(self) -> float | None:
         return None if self._sticks_heard_s is None else self._t - self._sticks_heard_s
@@ -517,26 +497,6 @@ class Commander:
             self._target_said = valid
         self.reference = self._follow.step(t, dt, (s.x_m, s.y_m, s.z_m), s.yaw_rad, follow_settings(self.settings))
 
-    def _fly_sticks(self, t: float, dt: float, s: MeasuredState) -> None:
-        """POSCTL with sticks (flightcore.nav.sticks): the last sticks until COM_RC_LOSS_T, then centred (PX4's
-        Sticks on a lost signal); on the ground the roll/pitch sticks wait for the take-off."""
-        if self._pos_sticks is None:  # from where the reference is: no jump
-            r = self.reference.at(t)
-            self._pos_sticks = PositionSticks((r.x_m, r.y_m, r.z_m), (r.vx_mps, r.vy_mps, r.vz_mps), r.yaw_rad)
-        silent = self._manual_silent_s()
-        sticks = self.sticks if silent is not None and silent <= self.settings.rc_loss_s else CENTRED
-        if self.status.landed:
-            sticks = sticks._replace(pitch=0.0, roll=0.0)
-        self.reference = self._pos_sticks.step(t, dt, sticks, (s.x_m, s.y_m, s.z_m), stick_limits(self.settings))
-
-    def _fly_follow(self, t: float, dt: float, s: MeasuredState) -> None:
-        valid = self.target.valid(t)
-        if valid is not self._target_said:
-            self._say("follow target: following" if valid else "follow target: no target (none for 3 s): holding",
-                      Severity.INFO if valid else Severity.WARNING)
-            self._target_said = valid
-        self.reference = self._follow.step(t, dt, (s.x_m, s.y_m, s.z_m), s.yaw_rad, follow_settings(self.settings))
-
     def _fly_mission(self, t: float, state: MeasuredState) -> None:
         was_complete = self.mission.complete
         flown = self.settings if self.speed_override_mps is None else \
@@ -576,9 +536,6 @@ class Commander:
     def _act(self, action: str | None, request) -> None:
         st = self.settings
         (x, y, z), yaw = self._here()
-        if action not in ("speed", "home"):  # what the mode flies changes: sticks and follow start again
-            self._pos_sticks = None
-            self._follow = None if action != "follow" else self._follow
         if action not in ("speed", "home"):  # what the mode flies changes: sticks and follow start again
             self._pos_sticks = self._att_sticks = None
             self._follow = None if action != "follow" else self._follow
