@@ -237,7 +237,7 @@ def _position(kind: str, w: WireItem, home: Home):
     """→ (xy NWU or None, z above home or None, Rejection or None)."""
     if w.frame == M.MAV_FRAME_LOCAL_NED:
         n, e = w.x / 1e4, w.y / 1e4
-        here = kind != "waypoint" and n == 0.0 and e == 0.0
+        here = kind not in _NEEDS_POSITION and n == 0.0 and e == 0.0
         x, y, up = ned_to_nwu((n, e, w.z))
         z = up if math.isfinite(up) else None
         if z is None and kind == "waypoint":

@@ -80,6 +80,15 @@ class MissionExecutor:
         """The first DO_LAND_START item (where a mission landing begins, for RTL_TYPE), or None."""
         return next((i for i, it in enumerate(self.items) if it.kind == "land_start"), None)
 
+    def mission_landing(self) -> tuple[float, float, float] | None:
+        """Where the mission's landing after its DO_LAND_START touches down (NWU, on the ground), for
+        flightcore.nav.rally's `mission_landing`; None without a DO_LAND_START or a positioned NAV_LAND after it."""
+        start = self.land_start_index()
+        if start is None:
+            return None
+        land = next((it for it in self.items[start:] if it.kind == "land"), None)
+        return None if land is None or land.xy is None else (land.xy[0], land.xy[1], 0.0)
+
     def set_current(self, seq: int) -> bool:
         if not 0 <= seq < len(self.items):
             return False

@@ -287,3 +287,14 @@ def test_jumps_are_checked_on_the_whole_mission():
     assert refused.result == M.MAV_MISSION_INVALID
     ok, refused = parse_mission([wp, jump(1, 0)], DEFAULT_HOME)  # repeat 0: it never jumps, so no loop
     assert refused is None
+
+
+def test_the_mission_landing_after_do_land_start_is_there_for_rtl():
+    from flightcore.nav.mission_executor import MissionExecutor
+
+    ex = MissionExecutor()
+    ex.load((MissionItem("takeoff", None, 3.0), MissionItem("waypoint", (5.0, 0.0), 3.0), MissionItem("land_start"),
+             MissionItem("waypoint", (9.0, 1.0), 3.0), MissionItem("land", (10.0, 2.0))))
+    assert ex.land_start_index() == 2 and ex.mission_landing() == (10.0, 2.0, 0.0)
+    ex.load((MissionItem("takeoff", None, 3.0), MissionItem("land", (10.0, 2.0))))  # no marker: no mission landing
+    assert ex.land_start_index() is None and ex.mission_landing() is None
