@@ -603,8 +603,10 @@ class Commander:
             (prev.yaw_behaviour if prev else int(st.orbit_yaw_mode))
         cx, cy = r.center_xy if r.center_xy is not None else (prev.center[:2] if prev else here[:2])
         cz = r.center_z if r.center_z is not None else (prev.center[2] if prev else here[2])
-        self.orbit = orbits.Orbit.start(here, ref.yaw_rad, self._t, (cx, cy, cz), radius_m, velocity, yb,
-                                        st.cruise_speed_mps, st.climb_speed_mps)
+        same = prev is not None and prev.center == (cx, cy, cz) and prev.radius_m == radius_m
+        self.orbit = (same and prev.changed(self._t, velocity, yb)) or \
+            orbits.Orbit.start(here, ref.yaw_rad, self._t, (cx, cy, cz), radius_m, velocity, yb,
+                               st.cruise_speed_mps, st.climb_speed_mps)
         self.reference = self.orbit
         turn = "clockwise" if velocity > 0 else "counter-clockwise"
         if abs(velocity) < abs(asked) - 1e-3:  # PX4 lowers it without a word; we say it

@@ -84,7 +84,8 @@ def _blend(t: float, ramp_s: float) -> tuple[float, float, float]:
 class Orbit:
     """The orbit: `center` (NWU, m; its z the orbit's height), `radius_m` (> 0), `velocity_mps` (signed as PX4's:
     > 0 clockwise seen from above), `yaw_behaviour`, and how the vehicle gets there from where the command found
-    it (`approach`, ending at angle `phi0_rad` about the centre at t1). Build it with `Orbit.start`."""
+    it (`approach`, ending at angle `phi0_rad` about the centre at `t1`, where the circle begins with the rate
+    `omega0_radps` about +z and blends into the orbit's own over `ramp_s`). Build it with `Orbit.start`."""
 
     center: tuple[float, float, float]
     radius_m: float
@@ -94,6 +95,8 @@ class Orbit:
     phi0_rad: float
     held_yaw_rad: float
     ramp_s: float
+    t1: float
+    omega0_radps: float = 0.0
 
     @classmethod
     def start(cls, here: tuple[float, float, float], yaw_rad: float, t0: float, center: tuple[float, float, float],
@@ -116,7 +119,26 @@ class Orbit:
         speed = line_speed(math.dist(here, entry), abs(entry[2] - here[2]), cruise_mps, climb_mps)
         approach = Transition.at_speed(tuple(here), entry, t0, speed, yaw_rad, entry_yaw)
         ramp = max(1.0, 1.875 * abs(velocity_mps) / TANGENTIAL_ACC_MPS2)  # the blend's peak s̈ is 1.875/T
-        return cls(tuple(center), radius_m, velocity_mps, yaw_behaviour, approach, phi0, held, ramp)
+        return cls(tuple(center), radius_m, velocity_mps, yaw_behaviour, approach, phi0, held, ramp,
+                   approach.t0 + approach.duration)
+
+    def changed(self, t0: float, velocity_mps: float, yaw_behaviour: int) -> Orbit | None:
+        """The same circle flown on from t0 at another speed (same direction and yaw behaviour): no approach, the
+        rate blended from the one flown now — a new DO_ORBIT that only changes the speed does not stop the vehicle.
+        None when that is not this circle's case (still approaching, or the direction or yaw changes)."""
+        if t0 < self.t1 or yaw_behaviour != self.yaw_behaviour or velocity_mps * self.velocity_mps <= 0.0:
+            return None
+        phi, w, _ = self._phase(t0)
+        ramp = max(1.0, 1.875 * abs(velocity_mps - w * -self.radius_m) / TANGENTIAL_ACC_MPS2)
+        return Orbit(self.center, self.radius_m, velocity_mps, yaw_behaviour, self.approach, phi, self.held_yaw_rad,
+                     ramp, t0, w)
+
+    def _phase(self, t: float) -> tuple[float, float, float]:
+        """(φ, φ̇, φ̈) on the circle: φ0 + ω0·τ + (ω − ω0)·s(τ), τ = t − t1 (s the speed blend)."""
+        s, sd, sdd = _blend(t - self.t1, self.ramp_s)
+        omega, w0 = -self.velocity_mps / self.radius_m, self.omega0_radps
+        tau = t - self.t1
+        return (self.phi0_rad + w0 * tau + (omega - w0) * s, w0 + (omega - w0) * sd, (omega - w0) * sdd)
 
     @staticmethod
     def _yaw_at(behaviour: int, phi: float, omega: float, held: float) -> float:
@@ -129,8 +151,7 @@ class Orbit:
     @property
     def circling_from_s(self) -> float:
         """When the approach ends and the circle begins (simulated time, s)."""
-        a = self.approach
-        return a.t0 + a.duration
+        return self.t1
 
     @property
     def signed_radius_m(self) -> float:
@@ -138,14 +159,11 @@ class Orbit:
         return math.copysign(self.radius_m, self.velocity_mps if self.velocity_mps != 0.0 else 1.0)
 
     def at(self, t: float) -> Reference:
-        t1 = self.circling_from_s
-        if t < t1:
+        if t < self.t1:
             return self.approach.at(t)
-        s, sd, sdd = _blend(t - t1, self.ramp_s)
         r = self.radius_m
         omega = -self.velocity_mps / r
-        phi = self.phi0_rad + omega * s
-        w, wd = omega * sd, omega * sdd  # φ̇, φ̈
+        phi, w, wd = self._phase(t)  # φ, φ̇, φ̈
         c, sn = math.cos(phi), math.sin(phi)
         cx, cy, cz = self.center
         b = self.yaw_behaviour

@@ -76,3 +76,16 @@ def test_a_home_set_by_hand_is_kept_through_arming_one_set_here_is_not():
     assert c.handle(SetHome(None)).accepted and c.home == (2.0, 1.0, 0.0)  # here
     c.update(0.02, state(4.0, 1.0))
     assert c.handle(Arm()).accepted and c.home == (4.0, 1.0, 0.0)  # set at arming again
+
+
+def test_a_new_speed_on_the_same_circle_blends_from_the_speed_flown_without_stopping():
+    o = orbits.Orbit.start((4.0, 0.0, 3.0), 0.0, 0.0, (0.0, 0.0, 3.0), 4.0, 1.0, 0, 5.0, 1.5)
+    t = o.circling_from_s + o.ramp_s + 2.0
+    assert o.changed(t, -1.0, 0) is None and o.changed(t, 2.0, 3) is None  # direction or yaw changed: start over
+    n = o.changed(t, 2.0, 0)
+    a, b = o.at(t), n.at(t)
+    assert a[:12] == pytest.approx(b[:12], abs=1e-9)  # nothing jumps
+    assert math.hypot(*n.at(t + 0.5 * n.ramp_s)[3:5]) == pytest.approx(1.5, abs=1e-6)  # half way through the blend
+    later = n.at(t + n.ramp_s + 1.0)
+    assert math.hypot(later.vx_mps, later.vy_mps) == pytest.approx(2.0)
+    assert numeric(n, t + 0.3)[3:6] == pytest.approx(list(n.at(t + 0.3)[6:9]), abs=1e-3)
