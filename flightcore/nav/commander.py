@@ -67,6 +67,7 @@ class Status:
 class Conditions:
     prearm_errors: tuple[str, ...] = ()
     has_mission: bool = False
+    mission_invalid: str = ""  # why the stored mission may not be flown: PX4's feasibility check failing on it
     offboard_ok: bool = False
     manual_ok: bool = False  # MANUAL_CONTROL heard within COM_RC_LOSS_T (ALTCTL and STABILIZED need it, as PX4)
 
@@ -188,6 +189,8 @@ def _set_mode(s: Status, r: SetMode, c: Conditions) -> Decision:
     if m is Mode.AUTO_MISSION:
         if not c.has_mission:
             return Decision(s, False, f"mode {name} refused: no mission uploaded")
+        if c.mission_invalid:  # e.g. a fence uploaded after it that it leaves (PX4 re-checks it then)
+            return Decision(s, False, f"mode {name} refused: {c.mission_invalid}")
         return Decision(replace(s, mode=m), True, f"mode {name}", "mission")
     if m is Mode.OFFBOARD:
         if not c.offboard_ok:
@@ -292,7 +295,8 @@ class Commander:
         self._home_manual = False  # DO_SET_HOME gave it: arming keeps it (PX4's home_position.manual_home)
         self.orbit = None  # what ORBIT flies (flightcore.nav.orbit.Orbit), while the mode is ORBIT
         self.mission.load(self.mission.items)
-        self.conditions = Conditions(has_mission=bool(self.mission.items))
+        self.conditions = Conditions(has_mission=bool(self.mission.items),
+                                     mission_invalid=getattr(self, "conditions", Conditions()).mission_invalid)
         self.offboard_setpoint = None  # the latest accepted offboard setpoint (flightcore.nav.offboard)
         self.battery = Battery(drain_s=self.settings.battery_drain_s, airframe=self.airframe)
         self.failsafes: frozenset[str] = frozenset()  # the rows of flightcore.nav.failsafes latched now

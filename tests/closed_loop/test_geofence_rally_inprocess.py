@@ -169,6 +169,21 @@ def test_a_polygon_breach_is_flown_as_gf_action_says(vehicle, action, mode, text
         assert math.hypot(vehicle.state.x_m, vehicle.state.y_m) < 0.5
 
 
+def test_a_fence_the_stored_mission_leaves_makes_it_unflyable_as_px4_does(vehicle):
+    c = vehicle.client("api")
+    home = home_of(c)
+    mission = [item(0, M.MAV_CMD_NAV_TAKEOFF, z=3.0, home=home), item(1, M.MAV_CMD_NAV_WAYPOINT, 25.0, 0.0, 3.0, home)]
+    assert upload(c, mission) == M.MAV_MISSION_ACCEPTED
+    assert upload(c, fence_items(home, [SQUARE]), FENCE) == M.MAV_MISSION_ACCEPTED  # the fence itself is taken
+    assert c.text(lambda t: "Geofence violation" in t) == "Geofence violation for waypoint 2"
+    assert c.command(M.MAV_CMD_MISSION_START).result == M.MAV_RESULT_DENIED
+    assert "refused: Geofence violation for waypoint 2" in c.text(lambda t: "AUTO.MISSION refused" in t)
+    assert len(download(c)) == 2  # kept, as PX4 keeps it
+    c.mav.mission_clear_all_send(c.target_system, 1, FENCE)  # the fence gone, the mission may fly again
+    assert c.expect("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    assert not vehicle.commander.conditions.mission_invalid
+
+
 def test_gf_predict_breaches_before_the_fence_is_reached(vehicle):
     """GF_PREDICT 1: PX4 tests where the vehicle would stop — with its braking model (from MPC_ACC_HOR_MAX, still
     speeding up) a vehicle at 2 m/s stops ~12 m on — so a reposition 6 m towards a 10 m edge is a breach on the way."""

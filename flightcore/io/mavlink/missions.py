@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as M
@@ -291,7 +291,9 @@ class Missions:
             if it.kind in POSITION_KINDS and it.xy is not None and geofence.target_problem(self.commander.fence,
                                                                                           it.xy):
                 return Rejection(M.MAV_MISSION_DENIED, f"Geofence violation for waypoint {w.seq + 1}")
-        self.commander.load_mission(items)
+        c = self.commander
+        c.conditions = replace(c.conditions, mission_invalid="")
+        c.load_mission(items)
         self.report()
         return None
 
@@ -315,6 +317,14 @@ class Missions:
             if dropped:
                 self._later.append(("Geofence invalid, doesn't contain current vehicle position", Severity.CRITICAL))
         c.fence = fence
+        # As PX4's MissionBase on a new geofence: the stored mission is checked again; one that leaves the fence may
+        # not be flown (mission mode refused) until a mission or a fence that fit each other are uploaded.
+        invalid = next((f"Geofence violation for waypoint {i + 1}" for i, it in enumerate(c.mission.items)
+                        if it.kind in POSITION_KINDS and it.xy is not None
+                        and geofence.target_problem(fence, it.xy)), "")
+        c.conditions = replace(c.conditions, mission_invalid=invalid)
+        if invalid:
+            self._later.append((invalid, Severity.CRITICAL))
         return None
 
     def _commit_rally(self, wires: list[WireItem]) -> Rejection | None:
