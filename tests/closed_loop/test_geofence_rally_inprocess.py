@@ -146,6 +146,28 @@ def test_a_mission_and_a_reposition_that_leave_the_fence_are_refused(vehicle):
     assert reposition(c, home, 5.0, 0.0).result == M.MAV_RESULT_ACCEPTED  # inside: flown
 
 
+def test_an_offboard_position_outside_the_fence_is_rejected(vehicle):
+    api = vehicle.client("api")
+    home = home_of(api)
+    assert upload(api, fence_items(home, [SQUARE]), FENCE) == M.MAV_MISSION_ACCEPTED
+    pos_only = 0b0000_1111_1111_1000
+    setpoints = vehicle.face.setpoints
+
+    def local(north, east):
+        api.mav.set_position_target_local_ned_send(0, vehicle.sysid, 1, M.MAV_FRAME_LOCAL_NED, pos_only,
+                                                   north, east, -3.0, 0, 0, 0, 0, 0, 0, 0, 0)
+        vehicle.run(0.05)
+
+    local(25.0, 0.0)  # GF_ACTION 2 (hold) acts: refused, said, not flown
+    assert "outside the geofence" in api.text(lambda t: t.startswith("rejected"))
+    assert setpoints.rejected == 1 and vehicle.commander.offboard_setpoint is None
+    local(5.0, 0.0)  # inside: taken
+    assert setpoints.rejected == 1 and vehicle.commander.offboard_setpoint is not None
+    api.set_param("GF_ACTION", 1, int32=True)  # warning only: PX4's geofence_allows_position lets it through
+    local(25.0, 0.0)
+    assert setpoints.rejected == 1
+
+
 @pytest.mark.parametrize("action,mode,text", [(2, "LOITER", "geofence breached: holding"),
                                               (3, "RTL", "geofence breached: returning")])
 def test_a_polygon_breach_is_flown_as_gf_action_says(vehicle, action, mode, text):
