@@ -186,9 +186,8 @@ def test_a_polygon_breach_is_flown_as_gf_action_says(vehicle, action, mode, text
     if action == 2:  # held near the edge it crossed: braked, not flown on to the 25 m target
         vehicle.run(4.0)
         assert 9.5 < vehicle.state.x_m < 15.0
-    else:  # home, and down
-        api.expect("EXTENDED_SYS_STATE", lambda m: m.landed_state == M.MAV_LANDED_STATE_ON_GROUND, timeout_s=30)
-        assert math.hypot(vehicle.state.x_m, vehicle.state.y_m) < 0.5
+    else:  # back over home (it lands there: tests/closed_loop/test_mavlink_face_inprocess.py)
+        api.expect("LOCAL_POSITION_NED", lambda m: math.hypot(m.x, m.y) < 0.5, timeout_s=30)
 
 
 def test_a_fence_the_stored_mission_leaves_makes_it_unflyable_as_px4_does(vehicle):
