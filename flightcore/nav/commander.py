@@ -586,6 +586,8 @@ class Commander:
         if self.status.landed and request.point[2] <= here[2] + 0.2:
             self.reference = Hover(*here, yaw)
             return
+        if self.status.landed:
+            self._landed_at = None  # taking off: no auto-disarm on the way up (PX4's land detector lets go)
         length, climb = math.dist(here, request.point), abs(request.point[2] - here[2])
         speed = orbits.line_speed(length, climb, request.speed_mps or self.cruise_speed_mps, st.climb_speed_mps)
         self.reference = Transition.at_speed(here, request.point, self._t, speed, yaw, request.yaw_rad)  # turning

@@ -90,6 +90,13 @@ def test_armed_on_the_ground_a_reposition_takes_off_to_the_target_and_goes_there
     v.run_until(lambda: math.dist(where(v), (6.0, 0.0, 3.0)) < 0.15, 20, "the target 6 m north, 3 m up")
     assert v.commander.status.armed and not v.commander.status.landed
     assert mode(api)[0] == custom_mode(Mode.AUTO_LOITER)
+    # Landed again, and sent up before COM_DISARM_LAND (2 s) has passed: no disarm on the way up.
+    assert api.command(M.MAV_CMD_NAV_LAND, 0, 0, 0, NAN, NAN, NAN, NAN).result == ACCEPTED
+    v.run_until(lambda: v.commander.status.landed, 20, "the landing")
+    v.run(1.5)
+    assert command_int(api, v, M.MAV_CMD_DO_REPOSITION, -1, 1, 0, NAN, lat, lon, AMSL + 2.0).result == ACCEPTED
+    v.run_until(lambda: math.dist(where(v), (6.0, 0.0, 2.0)) < 0.15, 20, "2 m up again")
+    assert v.commander.status.armed and "disarmed after landing" not in v.said
 
 
 def test_disarmed_a_reposition_only_switches_to_hold():
@@ -256,6 +263,7 @@ def test_an_orbit_on_the_ground_is_refused():
     assert api.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == ACCEPTED
     assert refused(api, M.MAV_CMD_DO_ORBIT, 5.0, 1, 0, NAN, NAN, NAN, NAN,
                    starts="orbit refused") == "orbit refused: not flying"
+    assert refused(api, M.MAV_CMD_DO_SET_MODE, 1, 3, 1, starts="orbit refused") == "orbit refused: not flying"
     assert mode(api)[0] == custom_mode(Mode.AUTO_LOITER) and v.commander.status.landed
 
 
