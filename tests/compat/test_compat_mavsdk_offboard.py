@@ -55,7 +55,10 @@ def test_mavsdk_offboard_velocity_body_position_velocity_attitude_and_rates(spaw
     s = harness.run_scenario(tmp_path, "offboard_frames", inst, vehicle, timeout=60)
     report = s["_report"]
     v = s["body_velocity"]
-    assert abs(v["north"]) < 0.3 and abs(v["down"]) < 0.3, report  # forward with the nose east is east
+    assert abs(v["north"]) < 0.3, report  # forward with the nose east is east
+    # As in PX4, BODY_NED is rotated by the whole attitude: pitched forward to speed up, the vehicle's "forward" aims
+    # a little down (1.5 m/s · sin θ) until it levels off at speed.
+    assert -0.2 < v["down"] < 0.7, report
     assert abs(s["tilted"]["pitch_deg"]) < 2.0 and abs(s["tilted"]["yaw_deg"] - 90.0) < 3.0, report
     assert s["accelerated_right"]["down"] < 0.5, report  # thrust 0.5 (MPC_THR_HOVER) about holds the height
     assert s["yawing"]["yaw_rad_s"] == pytest.approx(0.524, abs=0.05), report
