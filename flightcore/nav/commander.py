@@ -571,7 +571,8 @@ class Commander:
             self.reference = Transition.at_speed((x, y, z), (x, y, -0.3), self._t, st.land_speed_mps, yaw)
         elif action == "rtl":  # to home or a rally point, as RTL_TYPE says (flightcore.nav.rally)
             hz = self.home[2]
-            dx, dy, dz = rally.destination((x, y), self.home, self.rally_points, st.rtl_type)
+            landing = None if self.conditions.mission_invalid else self.mission.mission_landing()
+            dx, dy, dz = rally.destination((x, y), self.home, self.rally_points, st.rtl_type, landing)
             near = math.hypot(x - dx, y - dy) < st.rtl_min_dist_m
             top = z if near else max(z, dz + st.rtl_alt_m)
             self.reference = _route([(x, y, z), (x, y, top), (dx, dy, top), (dx, dy, hz - 0.3)], self._t,

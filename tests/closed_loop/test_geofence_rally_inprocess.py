@@ -240,3 +240,20 @@ def test_autopilot_version_advertises_fence_and_rally(vehicle):
     assert api.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION).result == M.MAV_RESULT_ACCEPTED
     caps = api.last["AUTOPILOT_VERSION"].capabilities  # sent before the ACK
     assert caps & M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE and caps & M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+
+
+def test_rtl_type_1_goes_to_the_missions_landing(vehicle):
+    """RTL_TYPE 1: a rally point or the mission's landing (its NAV_LAND after DO_LAND_START) before home."""
+    api = vehicle.client("api")
+    home = home_of(api)
+    api.set_param("RTL_RETURN_ALT", 3.0)
+    api.set_param("RTL_TYPE", 1, int32=True)
+    mission = [item(0, M.MAV_CMD_NAV_TAKEOFF, z=3.0, home=home),
+               item(1, M.MAV_CMD_NAV_WAYPOINT, 10.0, 0.0, 3.0, home),
+               item(2, M.MAV_CMD_DO_LAND_START, home=home, frame=M.MAV_FRAME_MISSION),
+               item(3, M.MAV_CMD_NAV_LAND, 0.0, 12.0, 0.0, home)]
+    assert upload(api, mission) == M.MAV_MISSION_ACCEPTED
+    take_off(api)
+    assert api.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == M.MAV_RESULT_ACCEPTED  # home is nearer: not taken
+    # Over the landing 12 m east (NED y 12), and down there (the rally test waits for the touchdown).
+    api.expect("LOCAL_POSITION_NED", lambda m: math.hypot(m.x, m.y - 12.0) < 0.5 and m.vz > 0.3, timeout_s=30)
