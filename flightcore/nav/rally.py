@@ -11,8 +11,9 @@ destination by RTL_TYPE (src/modules/navigator/rtl.cpp `findRtlDestination`, rtl
 
 As PX4: a rally point within 10 m of home is not a destination of its own (MAX_DIST_FROM_HOME_FOR_LAND_APPROACHES;
 RTL_TYPE 5 excepted), and one wins only when it is at least 2 m nearer than the best so far (MIN_DIST_THRESHOLD).
-Distances are horizontal, from where the vehicle is. The mission's landing is a hook (`mission_landing`) for the
-mission executor to fill; without it types 1 and 3 read rally points and home only.
+Distances are horizontal, from where the vehicle is. The mission's landing (`mission_landing`: the commander passes
+MissionExecutor.mission_landing, the NAV_LAND after a DO_LAND_START) is flown to directly; PX4 follows the mission's
+landing pattern from the DO_LAND_START.
 """
 
 from __future__ import annotations
