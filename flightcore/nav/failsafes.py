@@ -21,8 +21,8 @@ The rows (the code below is the table; this is how it reads):
   1 return, 2 land, 3 only announce), elsewhere silently; again at the next stream.
 - geofence: beyond GF_MAX_HOR_DIST from home or GF_MAX_VER_DIST above it (0: no limit), or outside the uploaded
   fence (flightcore.nav.geofence; with GF_PREDICT at the predicted stopping point), in flight → GF_ACTION as PX4
-  numbers it (2 hold, 3 return, 5 land; 4 terminate lands here; 1 warning and 0 none only announce); again once
-  back inside.
+  numbers it (2 hold, 3 return, 5 land; 4 terminate lands here; 1 warning only announces; 0 none says nothing, as
+  PX4's failsafe, but the breach still shows in SYS_STATUS); again once back inside.
 """
 
 from __future__ import annotations
@@ -85,6 +85,7 @@ class Failsafe:
     recovered: str | None = None  # said when it clears
     also_latches: tuple[str, ...] = ()  # rows it stands in for once fired
     ends_offboard: bool = False  # firing ends the offboard stream
+    silent: tuple[int, ...] = ()  # parameter values that fire the row without a word (PX4's "none")
 
     def action(self, settings: FlightSettings) -> Mode | None:
         return self.fixed if self.param is None else self.actions.get(int(settings.param(self.param)))
@@ -118,7 +119,7 @@ FAILSAFES: tuple[Failsafe, ...] = (
              "COM_OBL_RC_ACT", {0: HOLD, 1: RETURN, 2: LAND}, "offboard setpoints lost: failsafe, ",
              lambda f: f.offboard_mode, Idle.SILENT, Clear.WHEN_CONDITION_CLEARS, ends_offboard=True),
     Failsafe("geofence", _outside, "GF_ACTION", {2: HOLD, 3: RETURN, 4: LAND, 5: LAND}, "geofence breached: ",
-             _flying, Idle.WAIT, Clear.WHEN_CONDITION_CLEARS),
+             _flying, Idle.WAIT, Clear.WHEN_CONDITION_CLEARS, silent=(0,)),
 )
 BY_NAME = {row.name: row for row in FAILSAFES}
 
@@ -170,8 +171,9 @@ def evaluate(facts: Facts, settings: FlightSettings,
         what = row.text.format(battery_percent=facts.battery_percent)
         if row.acts_when(facts):
             mode = row.action(settings)
+            quiet = row.param is not None and int(settings.param(row.param)) in row.silent
             out.append(Outcome(row.name, mode, what, Severity.CRITICAL if mode is not None else Severity.WARNING,
-                               ends_offboard=row.ends_offboard))
+                               say=not quiet, ends_offboard=row.ends_offboard))
         elif row.idle is Idle.WAIT:
             continue
         else:
