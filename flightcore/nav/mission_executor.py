@@ -73,7 +73,7 @@ class MissionExecutor:
         self._jumps: dict[int, int] = {}  # DO_JUMP item → jumps done
         self._entry = None  # (Path, Corner, previous waypoint): the turn the next leg begins with
         self.roi: tuple | None = None
-        self._roi_blend: tuple | None = None  # (roi, t0, yaw0) of the yaw's turn toward it
+        self._roi_blend = None  # the RoiYaw of the turn toward it: the next leg goes on with it
         self.home_request: tuple | None = None  # DO_SET_HOME: where home is to be (NWU), for the commander
 
     def land_start_index(self) -> int | None:
@@ -151,8 +151,7 @@ class MissionExecutor:
             if t >= self._until:
                 self._phase, self.landing = "descend", True
                 x, y, z = self._target
-                return self._roi_yaw(leg((x, y, z), (x, y, LAND_BELOW_M), t, 1.0, s.land_speed_mps, ref_now.yaw_rad),
-                                     t, ref_now.yaw_rad), None
+                return leg((x, y, z), (x, y, LAND_BELOW_M), t, 1.0, s.land_speed_mps, ref_now.yaw_rad), None
             return None, None
         if self._phase == "descend" and landed:
             self.reached.append(self.current)
@@ -247,7 +246,7 @@ class MissionExecutor:
             self._target = (xy[0], xy[1], start[2])
             path = self._leg_to(t, here, yaw, entry, self._target, item.yaw_rad, None, s)
             self._phase, self._until = "approach", path.end_s
-            return self._roi_yaw(path, t, yaw), None
+            return path, None  # PX4 (MissionBase): no ROI heading on a LAND item
         # waypoint, loiter, loiter_unlim
         start = entry[1].exit if entry else here
         xy = item.xy or start[:2]
@@ -265,7 +264,8 @@ class MissionExecutor:
         return self._roi_yaw(path, t, yaw), None
 
     def _next_target(self, item):
-        """Where the vehicle goes after this waypoint, if it may fly through it toward there; else None."""
+        """Where the vehicle goes after this waypoint, if it may fly through it toward there, with that item's yaw
+        (None: toward it); else None."""
         if not self.fly_through:
             return None
         nxt = self._peek(self.current + 1)
@@ -273,41 +273,46 @@ class MissionExecutor:
             return None
         x, y, z = self._target
         xy = nxt.xy or (x, y)
-        return (xy[0], xy[1], z if nxt.kind == "land" or nxt.z is None else nxt.z)
+        return (xy[0], xy[1], z if nxt.kind == "land" or nxt.z is None else nxt.z), nxt.yaw_rad
 
     def _leg_to(self, t, here, yaw, entry, target, yaw_end, nxt, s):
-        """The Path from the entry turn (or from rest `here`) to `target`: ending in a turn toward `nxt` when PX4
-        would fly through, else at rest on `target`."""
+        """The Path from the entry turn (or from rest `here`) to `target`: ending in a turn toward `nxt` (a point and
+        its item's yaw) when PX4 would fly through, else at rest on `target`. Yaw: the item's, or, when it has none,
+        toward the waypoint (PX4's MPC_YAW_MODE 0, FlightTaskAuto: not inside the acceptance radius), and toward the
+        next one from the turn on, where PX4's navigator switches to it."""
         acc, jerk, traj_p = _limits(s)
         cruise, climb = self._cruise(s), s.climb_speed_mps
         if entry is not None:
             old, corner, prev = entry
             t0, start, v0 = old.start_of(corner), corner.exit, math.sqrt(sum(c * c for c in corner.exit_velocity))
-            segments = [corner]
-            line_t0, yaw_prev = t0 + corner.duration, old.yaw
-            prev_point = prev
+            segments, line_t0, prev_point = [corner], t0 + corner.duration, prev
+            yaw_plan = old.yaw.since(t) if isinstance(old.yaw, P.YawPlan) else P.YawPlan.hold(t, yaw)
         else:
-            t0, start, v0, segments, line_t0, yaw_prev, prev_point = t, here, 0.0, [], t, None, here
+            t0, start, v0, segments, line_t0, prev_point = t, here, 0.0, [], t, here
+            yaw_plan = P.YawPlan.hold(t, yaw)
+        radius = self._radius if self.items[self.current].kind != "land" else s.acceptance_radius_m
+        heading = yaw_end if yaw_end is not None else P.bearing(start, target, radius)
+        yaw_plan = yaw_plan.then(line_t0, heading)
         if math.dist(start, target) < 1e-3:
-            return P.Path.of(t0, segments + [_Still(target)], P.YawBlend.between(line_t0, yaw, yaw_end))
+            return P.Path.of(t0, segments + [_Still(target)], yaw_plan)
         u_in, _ = P._unit(start, target)
         corner = None
-        if nxt is not None and math.dist(target, nxt) > 1e-3:
-            u_out, n_out = P._unit(target, nxt)
-            v_xy = P.corner_speed(prev_point, target, nxt, self._radius, cruise, acc, jerk, traj_p)
+        if nxt is not None and math.dist(target, nxt[0]) > 1e-3:
+            point, next_yaw = nxt
+            u_out, n_out = P._unit(target, point)
+            v_xy = P.corner_speed(prev_point, target, point, self._radius, cruise, acc, jerk, traj_p)
             v = min(P.line_speed_limit(u_in, v_xy, climb), P.line_speed_limit(u_out, v_xy, climb))
             d = min(self._radius, 0.45 * math.dist(start, target), 0.45 * n_out)
             if v >= P.MIN_CORNER_SPEED_MPS and d > 0.05:
                 corner = P.Corner.plan(target, u_in, u_out, d, v)
         vmax = P.line_speed_limit(u_in, cruise, climb)
-        if corner is not None:
-            segments += [P.Line.plan(start, corner.entry, v0, math.sqrt(sum(c * c for c in corner.exit_velocity)),
-                                     vmax, acc, jerk), corner]
-        else:
-            segments += [P.Line.plan(start, target, v0, 0.0, vmax, acc, jerk)]
-        yaw_now = yaw_prev.at(line_t0)[0] if yaw_prev is not None else yaw
-        blend = P.YawBlend.between(line_t0, yaw_now, yaw_end)
-        return P.Path.of(t0, segments, _Chained(yaw_prev, blend) if yaw_prev is not None else blend)
+        if corner is None:
+            return P.Path.of(t0, segments + [P.Line.plan(start, target, v0, 0.0, vmax, acc, jerk)], yaw_plan)
+        line = P.Line.plan(start, corner.entry, v0, math.sqrt(sum(c * c for c in corner.exit_velocity)), vmax, acc,
+                           jerk)
+        turn_t0 = line_t0 + line.duration
+        yaw_plan = yaw_plan.then(turn_t0, next_yaw if next_yaw is not None else P.bearing(target, point))
+        return P.Path.of(t0, segments + [line, corner], yaw_plan)
 
     def _stop_after(self, entry, t, s, yaw):
         """Hold still after an entry turn that leads nowhere now (the mission changed under it): brake on its line."""
@@ -324,10 +329,11 @@ class MissionExecutor:
         """`ref` with the nose toward the ROI, if one is set; the turn toward it is begun once per ROI."""
         if self.roi is None:
             return ref
-        if self._roi_blend is None or self._roi_blend[0] != self.roi:
-            self._roi_blend = (self.roi, t, yaw)
-        _, t0, yaw0 = self._roi_blend
-        return P.RoiYaw(ref, self.roi, t0, yaw0)
+        if self._roi_blend is None or self._roi_blend.roi != self.roi:
+            self._roi_blend = P.RoiYaw.start(ref, self.roi, t, yaw)
+        else:
+            self._roi_blend = self._roi_blend.over(ref)
+        return self._roi_blend
 
     def _climb(self, t, here, alt, yaw, s):
         self._target = (here[0], here[1], alt)
@@ -358,16 +364,3 @@ class _Still:
 
     def at(self, t):
         return self.point, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-
-
-class _Chained:
-    """The previous leg's yaw until the new blend begins, then the new one: the yaw stays continuous at the seam."""
-
-    __slots__ = ("before", "after")
-
-    def __init__(self, before, after):
-        self.before = before.after if isinstance(before, _Chained) else before  # one level is enough
-        self.after = after
-
-    def at(self, t):
-        return self.before.at(t) if t < self.after.t0 else self.after.at(t)

@@ -234,16 +234,64 @@ class YawBlend:
 
 
 @dataclass(frozen=True, slots=True)
+class YawPlan:
+    """Yaw turns one after the other: each begins where the one before ended (in time and angle), so yaw, its rate
+    and its acceleration stay continuous however the turns are asked for."""
+
+    blends: tuple
+
+    @classmethod
+    def hold(cls, t0: float, yaw: float) -> YawPlan:
+        return cls((YawBlend.between(t0, yaw, None),))
+
+    @property
+    def final(self) -> float:
+        last = self.blends[-1]
+        return math.remainder(last.yaw0 + last.turn, 2.0 * math.pi)
+
+    def then(self, t0: float, yaw1: float | None, rate: float = 0.8) -> YawPlan:
+        """And then turn to yaw1 (None: no turn), from t0 or from the end of the last turn, whichever is later."""
+        if yaw1 is None:
+            return self
+        last = self.blends[-1]
+        start = max(t0, last.t0 + last.duration) if last.turn else t0
+        nxt = YawBlend.between(start, self.final, yaw1, rate)
+        return self if nxt.turn == 0.0 else YawPlan(self.blends + (nxt,))
+
+    def since(self, t: float) -> YawPlan:
+        """The same plan without the turns that were over before t (the last of them stays: it holds its end)."""
+        keep = 0
+        for i, b in enumerate(self.blends):
+            if b.t0 + b.duration <= t:
+                keep = i
+        return YawPlan(self.blends[keep:])
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        blend = self.blends[0]
+        for b in self.blends[1:]:
+            if t < b.t0:
+                break
+            blend = b
+        return blend.at(t)
+
+
+def bearing(a, b, min_m: float = 0.0) -> float | None:
+    """The NWU yaw pointing from a to b horizontally; None closer than min_m (PX4 locks the heading there)."""
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    return None if math.hypot(dx, dy) <= max(min_m, 1e-6) else math.atan2(dy, dx)
+
+
+@dataclass(frozen=True, slots=True)
 class Path:
     """Segments flown one after the other from t0; `starts` are their start times."""
 
     t0: float
     segments: tuple
     starts: tuple
-    yaw: YawBlend
+    yaw: YawBlend | YawPlan
 
     @classmethod
-    def of(cls, t0: float, segments, yaw: YawBlend) -> Path:
+    def of(cls, t0: float, segments, yaw) -> Path:
         starts, t = [], t0
         for seg in segments:
             starts.append(t)
@@ -276,13 +324,29 @@ class Path:
 @dataclass(frozen=True, slots=True)
 class RoiYaw:
     """`inner` with its nose toward a region of interest (DO_SET_ROI_LOCATION): yaw blended from yaw0 at t0 into
-    ψ = atan2(y_roi − y, x_roi − x) over `duration`, with the exact derivatives of that bearing along the path."""
+    ψ = atan2(y_roi − y, x_roi − x) over `duration`, with the exact derivatives of that bearing along the path.
+    The turn's size e0 is fixed at its start (ψ0 the bearing then) and followed by the bearing's change since, so a
+    turn of about 180° does not flip its direction halfway."""
 
     inner: object
     roi: tuple
     t0: float
     yaw0: float
-    duration: float = 2.0
+    psi0: float
+    e0: float
+    duration: float
+
+    @classmethod
+    def start(cls, inner, roi, t0: float, yaw0: float, rate: float = 0.8) -> RoiYaw:
+        """Begin the turn toward `roi` now, no faster than `rate` (rad/s) at its peak (MPC_YAWRAUTO_MAX-like)."""
+        r = inner.at(t0)
+        psi0 = math.atan2(roi[1] - r.y_m, roi[0] - r.x_m)
+        e0 = math.remainder(psi0 - yaw0, 2.0 * math.pi)
+        return cls(inner, tuple(roi), t0, yaw0, psi0, e0, max(1.0, _H1_PEAK * abs(e0) / rate))
+
+    def over(self, inner) -> RoiYaw:
+        """The same turn on another path (the next leg): it goes on where it was."""
+        return RoiYaw(inner, self.roi, self.t0, self.yaw0, self.psi0, self.e0, self.duration)
 
     def at(self, t: float) -> Reference:
         r = self.inner.at(t)
@@ -298,12 +362,12 @@ class RoiYaw:
         acc = (dx * -r.ay_mps2 - dy * -r.ax_mps2) / d2 - n * 2.0 * (dx * ddx + dy * ddy) / (d2 * d2)
         if t >= self.t0 + self.duration:
             return r._replace(yaw_rad=psi, yaw_rate_radps=rate, yaw_acc_radps2=acc)
-        u = max((t - self.t0) / self.duration, 0.0)
-        u2 = u * u
         T = self.duration
+        u = max((t - self.t0) / T, 0.0)
+        u2 = u * u
         h = u2 * u * (10.0 - 15.0 * u + 6.0 * u2)
         dh = 30.0 * u2 * (1.0 - u) * (1.0 - u) / T
         ddh = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (T * T)
-        e = math.remainder(psi - self.yaw0, 2.0 * math.pi)
+        e = self.e0 + math.remainder(psi - self.psi0, 2.0 * math.pi)
         return r._replace(yaw_rad=math.remainder(self.yaw0 + h * e, 2.0 * math.pi), yaw_rate_radps=dh * e + h * rate,
                           yaw_acc_radps2=ddh * e + 2.0 * dh * rate + h * acc)

@@ -35,14 +35,17 @@ def start(c):
 
 
 def fly_recording(v, c, done, timeout_s=90.0):
-    """Fly until `done(reached)`; → (reached seqs, MISSION_CURRENT seqs, horizontal speed at each reached)."""
+    """Fly until `done(reached)`; → (reached seqs, MISSION_CURRENT seqs, horizontal speed at each reached); the
+    yaw at each reached in `v.yaw_at`."""
     reached, current, speed_at = [], [], {}
+    v.yaw_at = {}
     while not done(reached):
         m = c.expect(["MISSION_ITEM_REACHED", "MISSION_CURRENT"], timeout_s=timeout_s)
         if m.get_type() == "MISSION_ITEM_REACHED":
             reached.append(m.seq)
             s = v.commander._state
             speed_at[m.seq] = math.hypot(s.vx_nwu_mps, s.vy_nwu_mps)
+            v.yaw_at[m.seq] = s.yaw_rad
         elif not current or current[-1] != m.seq:
             current.append(m.seq)
     return reached, current, speed_at
@@ -63,6 +66,9 @@ def test_waypoints_are_flown_through_and_the_last_one_is_stopped_at():
     assert 1.0 < speed[1] < 2.5, speed  # flown through at the corner speed, not stopped at
     assert speed[2] > speed[1] + 0.5, speed  # a gentler turn is flown faster
     assert speed[3] < 0.5, speed  # a hold time stops it
+    # the nose toward the waypoint it flies to (PX4's MPC_YAW_MODE 0): north, east, north-east (NWU yaw 0, −90°, −45°)
+    for seq, bearing in ((1, 0.0), (2, -math.pi / 2), (3, -math.pi / 4)):
+        assert abs(math.remainder(v.yaw_at[seq] - bearing, 2 * math.pi)) < math.radians(5), v.yaw_at
 
 
 def test_do_jump_repeats_with_its_counter_and_mission_current_never_shows_it():
@@ -90,7 +96,7 @@ def test_roi_points_the_nose_while_flying_then_delay_holds_and_loiter_unlim_stay
     roi_ne = (0.0, 30.0)  # 30 m east of home
     plan = [item(0, M.MAV_CMD_NAV_TAKEOFF, z=3.0, home=home),
             item(1, M.MAV_CMD_DO_SET_ROI_LOCATION, *roi_ne, 0.0, home),
-            item(2, WP, 15.0, 0.0, 3.0, home),
+            item(2, WP, 25.0, 0.0, 3.0, home),
             item(3, M.MAV_CMD_DO_SET_ROI_NONE, home=home, frame=MISSION),
             item(4, M.MAV_CMD_NAV_DELAY, home=home, frame=MISSION, p1=2.0),
             item(5, M.MAV_CMD_DO_SET_HOME, 15.0, 0.0, home.alt_m, home, frame=REL, p1=0),
@@ -104,7 +110,7 @@ def test_roi_points_the_nose_while_flying_then_delay_holds_and_loiter_unlim_stay
         if m.get_type() == "MISSION_ITEM_REACHED":
             break
         s = v.commander._state
-        if s.x_m > 3.0:  # past the first turn toward it
+        if s.x_m > 12.0:  # past the turn toward it (at most 0.8 rad/s, as PX4's MPC_YAWRAUTO_MAX)
             bearing = math.atan2(-roi_ne[1] - s.y_m, roi_ne[0] - s.x_m)
             errors.append(abs(math.remainder(s.yaw_rad - bearing, 2 * math.pi)))
     assert m.seq == 2 and errors and max(errors) < math.radians(10), max(errors, default=None)

@@ -78,11 +78,21 @@ def test_a_straight_through_corner_is_the_line_itself():
 def test_roi_yaw_points_at_the_roi_with_its_exact_rate():
     line = Line.plan((0.0, 0.0, 3.0), (20.0, 0.0, 3.0), 3.0, 3.0, 3.0, MPC_ACC_HOR, MPC_JERK_AUTO)
     path = Path.of(0.0, (line,), YawBlend.between(0.0, 0.0, None))
-    roi = RoiYaw(path, (10.0, -10.0, 0.0), 0.0, 0.0, duration=1.0)
+    roi = RoiYaw.start(path, (10.0, -10.0, 0.0), 0.0, 0.0)
     dt = 1e-4
-    for t in (1.5, 3.0, 5.0):
+    for t in (1.0, 2.5, 3.0, 5.0):
         r = roi.at(t)
-        assert r.yaw_rad == pytest.approx(math.atan2(-10.0 - r.y_m, 10.0 - r.x_m))
+        if t > roi.duration:
+            assert r.yaw_rad == pytest.approx(math.atan2(-10.0 - r.y_m, 10.0 - r.x_m))
         assert r.yaw_rate_radps == pytest.approx((roi.at(t + dt).yaw_rad - roi.at(t - dt).yaw_rad) / (2 * dt), rel=1e-3)
         assert r.yaw_acc_radps2 == pytest.approx(
             (roi.at(t + dt).yaw_rate_radps - roi.at(t - dt).yaw_rate_radps) / (2 * dt), rel=1e-3, abs=1e-6)
+
+
+def test_a_half_turn_toward_the_roi_keeps_its_direction_and_the_yaw_rate_limit():
+    line = Line.plan((0.0, 0.0, 3.0), (0.0, 20.0, 3.0), 2.0, 2.0, 2.0, MPC_ACC_HOR, MPC_JERK_AUTO)
+    path = Path.of(0.0, (line,), YawBlend.between(0.0, 0.0, None))
+    roi = RoiYaw.start(path, (-30.0, 0.0, 0.0), 0.0, 0.0)  # right behind: the bearing drifts through ±π as it flies
+    rates = np.array([roi.at(float(t)).yaw_rate_radps for t in np.arange(0.0, 10.0, 1e-3)])
+    # continuous, and the turn at ~0.8 rad/s plus the bearing's own rate as it flies past
+    assert np.abs(np.diff(rates)).max() < 1e-2 and np.abs(rates).max() <= 0.95
