@@ -449,7 +449,8 @@ class Commander:
             gcs_silent_s=None if self.gcs_heard_s is None else t - self.gcs_heard_s,
             offboard_silent_s=None if self._offboard_heard_s is None else t - self._offboard_heard_s,
             manual_silent_s=self._manual_silent_s(),
-            manual_excepted=failsafes.manual_loss_excepted(st.mode, self.settings.rc_loss_except),
+            manual_excepted=self._sticks_heard_s is not None and failsafes.manual_loss_excepted(
+                st.mode, self.settings.rc_loss_except),
             outside_fence=outside)
         self.failsafes, outcomes = failsafes.evaluate(facts, self.settings, self.failsafes)
         for o in outcomes:
