@@ -42,8 +42,27 @@ def test_upload_download_clear_round_trip(vehicle):
     assert download(mav) == []
 
 
+# The mission protocol's own messages (not the MISSION_CURRENT and MISSION_ITEM_REACHED streams).
+PROTOCOL_IDS = frozenset((M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST, M.MAVLINK_MSG_ID_MISSION_COUNT,
+                          M.MAVLINK_MSG_ID_MISSION_REQUEST_INT, M.MAVLINK_MSG_ID_MISSION_REQUEST,
+                          M.MAVLINK_MSG_ID_MISSION_ITEM_INT, M.MAVLINK_MSG_ID_MISSION_ITEM,
+                          M.MAVLINK_MSG_ID_MISSION_ACK, M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL))
+
+
+def message_id(datagram: bytes) -> int | None:
+    """The id of the MAVLink frame a datagram starts with (pymavlink and the vehicle send one frame each)."""
+    if len(datagram) >= 10 and datagram[0] == 0xFD:  # MAVLink 2: a 24-bit id at bytes 7 … 9
+        return int.from_bytes(datagram[7:10], "little")
+    if len(datagram) >= 6 and datagram[0] == 0xFE:  # MAVLink 1
+        return datagram[5]
+    return None
+
+
 class LossyProxy:
-    """Sits on the API link's client port (14540 + I) and drops every third datagram, in each direction."""
+    """Sits on the API link's client port (14540 + I) and drops every third datagram of the mission protocol, in
+    each direction. Counted among those alone, the loss is a third of the transfer's datagrams on every run;
+    counted among all datagrams, the telemetry in between made it fall on the transfer's as it happened to, and
+    the same test took 12 s on one run and 28 s on another."""
 
     def __init__(self, instance: int):
         self.vehicle_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -70,9 +89,12 @@ class LossyProxy:
             if src is self.client_side:
                 self.client_addr = addr
             to = self.vehicle_addr if src is self.client_side else self.client_addr
-            n += 1
-            if n % 3 == 0 or to is None:
-                self.dropped += 1
+            protocol = message_id(data) in PROTOCOL_IDS
+            n += protocol
+            if protocol and n % 3 == 0:
+                self.dropped += 1  # the mission protocol's datagrams dropped
+                continue
+            if to is None:  # the vehicle's telemetry before the client has spoken
                 continue
             self.passed += 1
             dst.sendto(data, to)
@@ -108,7 +130,7 @@ def test_upload_and_download_complete_over_a_link_that_drops_every_third_datagra
         assert upload(mav, plan, timeout=90) == M.MAV_MISSION_ACCEPTED
         back = download(mav, timeout=90)
         assert len(back) == 6 and all(same(a, b) for a, b in zip(plan, back, strict=True))
-        assert proxy.dropped > 8  # the loss was real (about a third of ≈ 30 datagrams and their resends)
+        assert proxy.dropped > 8  # the loss was real (a third of ≈ 30 datagrams and their resends)
         mav.close()
     finally:
         proxy.close()
