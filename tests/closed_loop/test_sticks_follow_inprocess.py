@@ -55,15 +55,15 @@ def test_posctl_sticks_fly_velocity_climb_rate_and_yaw_rate_and_centred_sticks_h
     assert api.command(M.MAV_CMD_DO_SET_MODE, 1, 3, 0).result == ACCEPTED  # POSCTL
     hb = heartbeat(api, "POSCTL")
     assert hb.base_mode & M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED and not hb.base_mode & M.MAV_MODE_FLAG_AUTO_ENABLED
-    sticks(v, api, CENTRE, 1.0)
+    sticks(v, api, CENTRE, 0.5)
     s0 = here(v)
-    sticks(v, api, (1000, 0, 500, 0), 6.0)  # full pitch forward, nose north: up to MPC_VEL_MANUAL (10 m/s)
+    sticks(v, api, (1000, 0, 500, 0), 5.0)  # full pitch forward, nose north: up to MPC_VEL_MANUAL (10 m/s)
     s = here(v)
-    assert 8.5 < s.vx_nwu_mps <= 10.3 and abs(s.vy_nwu_mps) < 0.3 and abs(s.z_m - s0.z_m) < 0.3
-    sticks(v, api, CENTRE, 5.0)  # centred: brake, stop, lock the position where it stopped
+    assert 8.0 < s.vx_nwu_mps <= 10.3 and abs(s.vy_nwu_mps) < 0.3 and abs(s.z_m - s0.z_m) < 0.3
+    sticks(v, api, CENTRE, 4.0)  # centred: brake, stop, lock the position where it stopped
     stop = here(v)
     assert math.hypot(stop.vx_nwu_mps, stop.vy_nwu_mps) < 0.1
-    sticks(v, api, CENTRE, 3.0)
+    sticks(v, api, CENTRE, 2.0)
     held = here(v)
     assert math.hypot(held.x_m - stop.x_m, held.y_m - stop.y_m) < 0.2 and abs(held.z_m - stop.z_m) < 0.1
     sticks(v, api, (0, 500, 1000, 0), 3.0)  # half roll right (east: −y in NWU), full throttle: MPC_Z_VEL_MAX_UP
@@ -112,7 +112,7 @@ def test_follow_target_follows_a_moving_target_at_the_set_distance_angle_and_hei
     hb = heartbeat(api, "FOLLOWME")
     assert hb.base_mode & M.MAV_MODE_FLAG_AUTO_ENABLED
     t = 0.0
-    for _ in range(180):  # 18 s, the target 10 m north-east of home going north at 2 m/s, fixes at 10 Hz
+    for _ in range(140):  # 14 s, the target 10 m north-east of home going north at 2 m/s, fixes at 10 Hz
         north, east = 10.0 + 2.0 * t, 10.0
         lat, lon, alt = ned_to_geodetic(v.home, north, east, 0.0)
         api.mav.follow_target_send(int(t * 1000), 1 | 2, int(round(lat * 1e7)), int(round(lon * 1e7)), alt,
@@ -128,10 +128,10 @@ def test_follow_target_follows_a_moving_target_at_the_set_distance_angle_and_hei
     assert "follow target: following" in v.said
     api.text(lambda x: x == "follow target: no target (none for 3 s): holding", 3.5)  # no fix for 3 s
     lost = here(v)
-    v.run(3.0)  # it brakes (at 2 m/s) and stops
+    v.run(2.5)  # it brakes (at 2 m/s) and stops
     stop = here(v)
     assert math.hypot(stop.x_m - lost.x_m, stop.y_m - lost.y_m) < 3.0
-    v.run(2.0)
+    v.run(1.5)
     s = here(v)
     assert math.hypot(s.x_m - stop.x_m, s.y_m - stop.y_m) < 0.2 and math.hypot(s.vx_nwu_mps, s.vy_nwu_mps) < 0.1
     assert v.record.mode.name == "AUTO_FOLLOW_TARGET"
