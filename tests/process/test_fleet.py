@@ -83,6 +83,11 @@ def test_a_fleet_of_three_flies_three_missions_at_once(spawn, tmp_path):
     assert [round(e) for e in east] == [0, 5, 10]
     plans = missions(homes)
     for c, plan in zip(clients, plans, strict=True):
+        # Each lands at 1.5 m/s and disarms 0.5 s after (not PX4's 0.7 m/s and 2 s): the same missions, sooner.
+        for name, value in (("MPC_LAND_SPEED", 1.5), ("COM_DISARM_LAND", 0.5)):
+            c.mav.mav.param_set_send(c.sysid, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
+            echo = c.recv("PARAM_VALUE", condition=f"PARAM_VALUE.param_id == '{name}'", timeout=START_S)
+            assert echo is not None and echo.param_value == value, (name, echo)
         assert upload(c.mav, plan) == M.MAV_MISSION_ACCEPTED
         c.mav.arducopter_arm()
     for c in clients:
