@@ -110,7 +110,8 @@ class FollowTarget:
             return self.brake.step(t, dt, CENTRED, here, StickLimits())
         self.brake = None
         meas = tr.predicted(t)
-        if self.filt_p is None or (self._last_fix_t is not None and tr.fix.t_s - self._last_fix_t > POSE_FILTER_RESET_S):
+        gap = 0.0 if self._last_fix_t is None else tr.fix.t_s - self._last_fix_t
+        if self.filt_p is None or gap > POSE_FILTER_RESET_S:
             self.filt_p, self.filt_v = list(meas), list(tr.vel)
         self._last_fix_t = tr.fix.t_s
         w, z = POSE_FILTER_OMEGA, POSE_FILTER_ZETA

@@ -1,4 +1,5 @@
-"""Sticks: MANUAL_CONTROL's axes as PX4 reads them, and what POSCTL makes of them — pure, on the commander's clock.
+"""Sticks: MANUAL_CONTROL's axes as PX4 reads them, and what POSCTL, ALTCTL and STABILIZED make of them — pure, on
+the commander's clock.
 
 PX4 (src/modules/mavlink/mavlink_receiver.cpp, handle_message_manual_control) reads x → pitch, y → roll, r → yaw as
 axis/1000 in [−1, 1] and z → throttle as z/500 − 1 (z in 0 … 1000, the MAVLink spec's "positive thrust" range); an
@@ -18,6 +19,10 @@ ManualAltitude for the vertical axis):
   MPC_ACC_DOWN_MAX; centred, the altitude locks;
 - yaw commands a yaw rate up to MPC_MAN_Y_MAX (clockwise positive, as PX4's), through a first-order filter of
   MPC_MAN_Y_TAU.
+ALTCTL and STABILIZED are attitude targets (docs/control.md, "Attitude targets"; the section at the end): ALTCTL's
+roll/pitch sticks ask a horizontal acceleration of up to tan(MPC_MAN_TILT_MAX)·g (PX4's StickTiltXY) with POSCTL's
+vertical and yaw laws; STABILIZED's an axis-angle tilt of up to MPC_MAN_TILT_MAX, its throttle a collective thrust
+through PX4's throttle curve, its yaw stick a raw yaw rate (mc_att_control).
 Inside, everything is NWU (x North, y West, z Up); stick "forward" is the reference heading, "right" is to its
 right, yaw positive clockwise on the stick is a negative NWU yaw rate.
 """

@@ -7,10 +7,9 @@ session of its own).
 
 The vehicle runs at CLIENT_PACED_SPEED (5× real time) while MAVSDK is paced by the wall clock, so COM_RC_LOSS_T is
 raised to 2.5 s of simulated time (0.5 s of wall clock): a joystick at 25 Hz keeps a wide margin however loaded
-the machine is; the loss failsafe itself is tested on simulated time (tests/closed_loop/test_sticks_follow_inprocess.py).
+the machine is; the loss failsafe itself is tested on simulated time
+(tests/closed_loop/test_sticks_follow_inprocess.py).
 """
-
-import math
 
 import test_compat_mavsdk as harness
 from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
@@ -82,8 +81,8 @@ async def manual_and_follow(drone, instance):
             if since is not None and time.monotonic() - since > 0.6:  # 3 s of flight there
                 break
             if time.monotonic() - t0 > 14.0:
-                raise TimeoutError(f"not 5 m behind the target at 8 m for 3 s of flight within 14 s: behind {behind:.2f} m, "
-                                   f"side {side:.2f} m, up {-p.down_m:.2f} m")
+                raise TimeoutError(f"not 5 m behind the target at 8 m for 3 s of flight within 14 s: "
+                                   f"behind {behind:.2f} m, side {side:.2f} m, up {-p.down_m:.2f} m")
             await asyncio.sleep(0.2)
         out("followed", behind=behind, side=side, up=-p.down_m, north_speed=pv.velocity.north_m_s)
         await drone.follow_me.stop()
