@@ -19,7 +19,6 @@ from test_mission_protocol import home_of, item, upload
 from flightproto import telemetry as schema
 from flightproto.ports import api_port, gcs_port
 
-FUZZ_S = 6.0
 FLOODED = ("gcs", "api")
 BAD_FRAMES = 2000  # at least, counted by each flooded link: a flood, not a trickle
 
@@ -68,8 +67,9 @@ def test_a_flood_of_bad_frames_on_both_links_does_not_disturb_a_mission(spawn, t
     links = [("127.0.0.1", gcs_port(v.instance)), ("127.0.0.1", api_port(v.instance))]
     sent, start = 0, time.monotonic()
     reached = []
-    # At least FUZZ_S, and on until the vehicle has counted the flood on both links (a slow host sends slower).
-    while time.monotonic() - start < FUZZ_S or (not flooded() and time.monotonic() - start < 60):
+    # On until the vehicle has counted the flood on both links and has reached a waypoint of the mission while
+    # flooded, so the mission flew through it (a slow host sends slower: the waits, not a time, end it).
+    while not (flooded() and any(seq >= 1 for seq in reached)) and time.monotonic() - start < 60:
         for f in frames[sent % len(frames):][:200]:
             raw.sendto(f, links[sent % 2])
             sent += 1
