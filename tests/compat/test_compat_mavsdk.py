@@ -16,6 +16,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+from cli_process import Proc
 from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
 
 from flightcore.params.store import BY_NAME, PARAMS
@@ -187,6 +189,11 @@ async def params(drone, instance):
         NAV_DLL_ACT=await drone.param.get_param_int("NAV_DLL_ACT"))
 
 
+async def mission_then_params(drone, instance):
+    await mission(drone, instance)  # it sets no parameter: params still finds every default
+    await params(drone, instance)
+
+
 async def main(scenario, instance):
     drone = await connect(instance)
     try:
@@ -255,9 +262,28 @@ def test_mavsdk_connect_health_takeoff_offboard_rtl_land(spawn, tmp_path):
     assert s["disarmed"]["landed_state"] == "ON_GROUND", report
 
 
-def test_mavsdk_mission_upload_start_progress_finished(spawn, tmp_path):
-    inst, vehicle = start_vehicle(spawn, tmp_path, CLIENT_PACED_SPEED)
-    s = run_scenario(tmp_path, "mission", inst, vehicle, timeout=75)
+@pytest.fixture(scope="module")
+def mission_then_params(tmp_path_factory):
+    """The mission and the parameter scenarios, one after the other on one vehicle and one MAVSDK (a vehicle and a
+    mavsdk_server less to start): the mission writes no parameter, so the parameters are still the defaults the
+    parameter test reads first. The vehicle is gone before the first test runs."""
+    d = tmp_path_factory.mktemp("mavsdk-mission-params")
+    procs = []
+
+    def spawn(args):
+        procs.append(Proc([str(a) for a in args], d))
+        return procs[-1]
+
+    try:
+        inst, vehicle = start_vehicle(spawn, d, CLIENT_PACED_SPEED)
+        return run_scenario(d, "mission_then_params", inst, vehicle, timeout=100)
+    finally:
+        for p in procs:
+            p.kill()
+
+
+def test_mavsdk_mission_upload_start_progress_finished(mission_then_params):
+    s = mission_then_params
     report = s["_report"]
     assert s["downloaded"]["count"] == 3, report
     seen = s["progress"]["seen"]
@@ -266,10 +292,9 @@ def test_mavsdk_mission_upload_start_progress_finished(spawn, tmp_path):
     assert math.hypot(n - 0.0, e - 4.0) < 1.0 and abs(d + 3.0) < 0.5, report  # at the last waypoint
 
 
-def test_mavsdk_reads_and_sets_parameters_as_from_a_px4(spawn, tmp_path):
+def test_mavsdk_reads_and_sets_parameters_as_from_a_px4(mission_then_params):
     """MAVSDK's param plugin: the whole list, a float, and an INT32 (bytewise in the float field, as PX4)."""
-    inst, vehicle = start_vehicle(spawn, tmp_path, CLIENT_PACED_SPEED)
-    s = run_scenario(tmp_path, "params", inst, vehicle, timeout=40)
+    s = mission_then_params
     report = s["_report"]
     assert s["all"]["count"] == len(PARAMS), report
     assert s["all"]["NAV_DLL_ACT"] == BY_NAME["NAV_DLL_ACT"].default, report
