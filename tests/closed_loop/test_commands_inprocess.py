@@ -128,6 +128,24 @@ def test_a_reposition_without_the_change_mode_flag_is_unsupported_as_in_px4():
         assert math.dist(before, where(v)) < 0.05 and mode(api)[0] == custom_mode(Mode.POSCTL)
 
 
+def test_in_hold_a_reposition_without_the_flag_is_flown_and_answered_unsupported_as_in_px4():
+    """PX4's navigator takes the target of an armed vehicle already in Hold whatever param2 says
+    (navigator_main.cpp), while its commander answers UNSUPPORTED: pymavlink scripts sending param2 0 rely on it."""
+    v = InProcessVehicle()
+    api = v.client("api")
+    take_off(v, api)
+    x0, y0, z0 = where(v)
+    lat, lon = geo(v, 4.0, 0.0)  # 4 m north: NWU x + 4
+    text = refused(api, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, NAN, lat, lon, NAN, starts="reposition flown in Hold",
+                   result=UNSUPPORTED)
+    assert "UNSUPPORTED" in text
+    v.run_until(lambda: math.dist(where(v), (x0 + 4.0, y0, z0)) < 0.3, 15, "the reposition in Hold")
+    assert mode(api)[0] == custom_mode(Mode.AUTO_LOITER)
+    # A bad target in Hold is not flown either: UNSUPPORTED still, and said why.
+    refused(api, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, NAN, 91.0, lon, NAN, starts="reposition refused",
+            result=UNSUPPORTED)
+
+
 # --- DO_ORBIT ---------------------------------------------------------------------------------------------------
 
 

@@ -250,7 +250,8 @@ def test_set_message_interval_refuses_nan_inf_and_heartbeat_and_keeps_the_rate(f
     for msg_id, interval in ((M.MAVLINK_MSG_ID_ATTITUDE, NAN), (M.MAVLINK_MSG_ID_ATTITUDE, math.inf),
                              (M.MAVLINK_MSG_ID_ATTITUDE, -math.inf), (NAN, 1000.0), (math.inf, 1000.0),
                              (M.MAVLINK_MSG_ID_HEARTBEAT, -1)):
-        assert api.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval).result == DENIED, (msg_id, interval)
+        assert api.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval).result == M.MAV_RESULT_FAILED, \
+            (msg_id, interval)  # PX4's answer to a rate it will not set
         text = api.text(lambda t: "message interval" in t)
         assert text.isascii(), text  # as pymavlink decodes it
     api.drain()
@@ -292,7 +293,7 @@ def exactly_one_ack(v, api, cmd, p, xy=None):
         api.mav.command_int_send(v.sysid, 1, M.MAV_FRAME_GLOBAL, cmd, 0, 0, *p[:4], *xy, p[6])
     ack = api.expect("COMMAND_ACK", timeout_s=0.1)
     assert ack.command == cmd, (ack, cmd, p, xy)
-    assert ack.result != M.MAV_RESULT_FAILED, (cmd, p, xy, v.said[-3:])  # FAILED: a handler raised
+    assert v.face.commands.failed == 0, (cmd, p, xy, v.said[-3:])  # a handler raised (it answered FAILED)
     v.run(0.008)  # two more services of the links (every 4th tick): no second ACK
     assert [m for m in api.drain() if m.get_type() == "COMMAND_ACK"] == [], (cmd, p, xy)
     return ack

@@ -68,7 +68,7 @@ def test_every_command_gets_an_ack(vehicle):
     assert "param1 must be 0 or 1" in api.text(lambda t: "arm/disarm" in t)
     assert api.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 100_000).result \
         == M.MAV_RESULT_ACCEPTED
-    assert api.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 100_000).result == M.MAV_RESULT_DENIED
+    assert api.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 100_000).result == M.MAV_RESULT_FAILED  # as PX4
     # COMMAND_INT takes the same handlers.
     api.mav.command_int_send(vehicle.sysid, 1, 0, M.MAV_CMD_DO_SET_MODE, 0, 0, 1, 4, 3, 0, 0, 0, 0)
     assert api.expect("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_ACCEPTED
@@ -318,7 +318,7 @@ def test_stream_rates_follow_request_data_stream_and_set_message_interval(vehicl
     assert abs(count(api, "ATTITUDE", 2.0) - 8) <= 1  # every 250 ms
     for interval in (math.nan,):
         assert api.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, interval).result == \
-            M.MAV_RESULT_DENIED
+            M.MAV_RESULT_FAILED  # PX4's answer to an interval it does not set
     assert api.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 0).result == M.MAV_RESULT_ACCEPTED
     assert abs(count(api, "ATTITUDE", 1.0) - 20) <= 1  # 0: the default again
 

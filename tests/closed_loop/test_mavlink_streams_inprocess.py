@@ -193,7 +193,7 @@ def test_request_message_sends_one_and_what_cannot_be_served_is_refused_with_why
     rates = dict(v.face.streams.interval_us)
     for msg_id, why in ((M.MAVLINK_MSG_ID_RC_CHANNELS, "cannot be streamed"), (9999, "cannot be streamed"),
                         (M.MAVLINK_MSG_ID_HEARTBEAT, "fixed at 1 Hz")):
-        assert set_interval(api, msg_id, 10_000) == DENIED, msg_id
+        assert set_interval(api, msg_id, 10_000) == M.MAV_RESULT_FAILED, msg_id  # PX4's answer
         assert why in api.text(lambda t: t.startswith("message interval")), msg_id
     assert api.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_MESSAGE_INTERVAL, IDS["ODOMETRY"]).result \
         == DENIED  # PX4 has no MESSAGE_INTERVAL stream: only GET_MESSAGE_INTERVAL answers one

@@ -1,7 +1,8 @@
 """COMMAND_LONG and COMMAND_INT: `{MAV_CMD: handler}`, each turning a command into a commander request (or a
 stream or mission change) and a MAV_RESULT. Every command gets exactly one COMMAND_ACK, whatever its parameters: a
 refusal the commander decides is said by the commander itself (its event), any other refusal is said here as a
-STATUSTEXT warning, and a handler that fails is FAILED, said and counted (`failed`) — never a lost ACK.
+STATUSTEXT warning, and a handler that fails is FAILED, said as an ERROR and counted (`failed`) — never a lost ACK.
+SET_MESSAGE_INTERVAL's refusal is FAILED too, as PX4 answers it (the `failed` count tells the two apart).
 
 Targets are checked against the vehicle's bounds (flightcore.nav.bounds) before the commander sees them, so a
 refused command changes nothing: the vehicle goes on flying what it flew. A parameter's NaN keeps the meaning PX4
@@ -93,14 +94,16 @@ class Commands:
     def handle(self, link, msg) -> None:
         """The router's handler for COMMAND_LONG and COMMAND_INT: one ACK, whatever happens."""
         self.asking = link  # where a handler's own answer goes (GET_MESSAGE_INTERVAL's MESSAGE_INTERVAL)
+        severity = Severity.WARNING
         try:
             result, reason = self.result_of(msg)
         except Exception as e:  # a handler's bug: the client still gets its answer, and we hear of it
             self.failed += 1
             result, reason = FAILED, f"command {msg.command} failed: {type(e).__name__}: {e}"
+            severity = Severity.ERROR
         link.send(link.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
         if reason and result != ACCEPTED:
-            self.say(reason, Severity.ERROR if result == FAILED else Severity.WARNING)
+            self.say(reason, severity)
 
     def result_of(self, msg) -> Result:
         handler = self.handlers.get(msg.command)
@@ -145,11 +148,22 @@ class Commands:
         is horizontally, altitude NaN at its height, yaw NaN on its heading, speed NaN or ≤ 0 at the cruise speed
         — all NaN holds here (QGroundControl's Pause). What is given is checked; what is kept is where it is.
         param2 must be MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, as PX4's commander takes it (Commander.cpp: without
-        the bit, or with any other, UNSUPPORTED); then it is taken in every state (flightcore.nav.commander)."""
+        the bit, or with any other, UNSUPPORTED); then it is taken in every state (flightcore.nav.commander).
+        Without it, PX4's navigator still flies the target of an armed vehicle already in Hold (navigator_main.cpp:
+        `param2 & 1 || nav_state == AUTO_LOITER`) while its commander answers UNSUPPORTED: so do we, and say so."""
         flags = p.p2
         if not (math.isfinite(flags) and 0.0 <= flags < 2.0**32) or int(flags) != CHANGE_MODE:
-            return UNSUPPORTED, (f"reposition refused: param2 {flags:g} is not MAV_DO_REPOSITION_FLAGS_CHANGE_MODE"
-                                 " (1): a reposition switches to Hold")
+            status = self.commander.status
+            if not (status.armed and status.mode is Mode.AUTO_LOITER):
+                return UNSUPPORTED, (f"reposition refused: param2 {flags:g} is not "
+                                     "MAV_DO_REPOSITION_FLAGS_CHANGE_MODE (1): a reposition switches to Hold")
+            result, reason = self._reposition(p)
+            return UNSUPPORTED, reason or (f"reposition flown in Hold; answered UNSUPPORTED as PX4 answers param2 "
+                                           f"{flags:g} (not MAV_DO_REPOSITION_FLAGS_CHANGE_MODE)")
+        return self._reposition(p)
+
+    def _reposition(self, p: CommandArgs) -> Result:
+        """DO_REPOSITION's target checked and, if good, asked of the commander."""
         record = self.latest()
         if record is None:
             return DENIED, "reposition refused: no position estimate yet"
@@ -277,8 +291,9 @@ class Commands:
         return self._decided(SetMode(mode))
 
     def set_message_interval(self, p: CommandArgs) -> Result:
+        # FAILED, not DENIED, for a message or rate it will not stream: PX4's mavlink_receiver answers so.
         problem = self.streams.set_interval(p.p1, p.p2)
-        return (DENIED, problem) if problem else (ACCEPTED, "")
+        return (FAILED, problem) if problem else (ACCEPTED, "")
 
     def get_message_interval(self, p: CommandArgs) -> Result:
         """MESSAGE_INTERVAL on the asking link, then ACCEPTED, for any id: as PX4 (mavlink_receiver.cpp
