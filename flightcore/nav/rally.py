@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from flightcore.nav import bounds
 from flightmath.frames import ned_to_nwu
 from flightmath.geo import Home, geodetic_to_ned
 from flightproto import mission_items as MI
@@ -40,8 +41,10 @@ class Problem:
     reason: str
 
 
-def item_problem(w) -> Problem | None:
-    """Why one uploaded rally item is refused, or None."""
+def item_problem(w, home: Home | None = None, fence_hor_m: float = 0.0, fence_ver_m: float = 0.0) -> Problem | None:
+    """Why one uploaded rally item is refused, or None. With `home` (the local origin) a point is also held to the
+    bounds a mission item is held to (flightcore.nav.bounds: within MAX_DISTANCE_M / GF_MAX_HOR_DIST of home and
+    under the ceiling), as a return flies to it; below home is allowed (a rally point down the hill)."""
     where = f"rally item {w.seq}"
     if w.command != RALLY_POINT:
         return Problem(MI.MAV_MISSION_UNSUPPORTED, f"{where}: command {w.command} is not a rally point")
@@ -54,19 +57,32 @@ def item_problem(w) -> Problem | None:
         return Problem(MI.MAV_MISSION_INVALID_PARAM6_Y, f"{where}: longitude {lon:g} deg is outside [-180, 180]")
     if not math.isfinite(w.z):
         return Problem(MI.MAV_MISSION_INVALID_PARAM7, f"{where}: altitude {w.z} m is not a finite number")
+    if home is not None:
+        x, y, z = _local(w, home)
+        limits = bounds.Limits((0.0, 0.0, 0.0), fence_hor_m, fence_ver_m)
+        if problem := bounds.horizontal((x, y), limits):
+            return Problem(MI.MAV_MISSION_INVALID_PARAM5_X, f"{where}: {problem}")
+        if problem := bounds.altitude(z, limits, low_m=None):
+            return Problem(MI.MAV_MISSION_INVALID_PARAM7, f"{where}: {problem}")
     return None
 
 
-def parse(wires: list, home: Home) -> tuple[tuple | None, Problem | None]:
+def _local(w, home: Home) -> tuple[float, float, float]:
+    """A rally item as NWU (x, y, z above home) in the local frame of `home`."""
+    x, y, _ = ned_to_nwu(geodetic_to_ned(home, w.x / 1e7, w.y / 1e7, home.alt_m))
+    return x, y, (w.z if w.frame in RELATIVE_FRAMES else w.z - home.alt_m)
+
+
+def parse(wires: list, home: Home, fence_hor_m: float = 0.0,
+          fence_ver_m: float = 0.0) -> tuple[tuple | None, Problem | None]:
     """→ (the rally points as NWU (x, y, z above home) in the local frame of `home`, None) or (None, why not)."""
     if len(wires) > MAX_RALLY_POINTS:
         return None, Problem(MI.MAV_MISSION_NO_SPACE, f"{len(wires)} rally points: at most {MAX_RALLY_POINTS}")
     points = []
     for w in wires:
-        if problem := item_problem(w):
+        if problem := item_problem(w, home, fence_hor_m, fence_ver_m):
             return None, problem
-        x, y, _ = ned_to_nwu(geodetic_to_ned(home, w.x / 1e7, w.y / 1e7, home.alt_m))
-        points.append((x, y, w.z if w.frame in RELATIVE_FRAMES else w.z - home.alt_m))
+        points.append(_local(w, home))
     return tuple(points), None
 
 

@@ -266,7 +266,8 @@ class Missions:
         self.transfer = MissionTransfer(self._check, self._commit, say, clock)
         self.transfer.add_kind(FENCE, ListKind(self._check_fence, self._commit_fence, geofence.MAX_FENCE_ITEMS,
                                                "fence"))
-        self.transfer.add_kind(RALLY, ListKind(lambda w, before: rally.item_problem(w), self._commit_rally,
+        self.transfer.add_kind(RALLY, ListKind(lambda w, before: rally.item_problem(w, self.origin, *self._fences()),
+                                               self._commit_rally,
                                                rally.MAX_RALLY_POINTS, "rally point list"))
         self._said: tuple | None = None  # the MISSION_CURRENT last sent: a change is sent at once
         self._later: list[tuple[str, int]] = []  # said at the next service, after the upload's ACK
@@ -328,7 +329,7 @@ class Missions:
         return None
 
     def _commit_rally(self, wires: list[WireItem]) -> Rejection | None:
-        points, problem = rally.parse(wires, self.origin)
+        points, problem = rally.parse(wires, self.origin, *self._fences())
         if problem is not None:
             return Rejection(problem.result, problem.reason)
         self.commander.rally_points = points

@@ -1,0 +1,23 @@
+"""Regressions found reviewing issue 15 (PX4 parity), each on the in-process vehicle (tests/vehicle_harness.py)
+with a pymavlink client: what a hostile or careless client sent, and what the vehicle must do with it."""
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import common as M
+from test_geofence_rally_inprocess import RALLY, download, home_of, rally_point, upload
+from vehicle_harness import InProcessVehicle
+
+
+@pytest.mark.parametrize("north_m, z_m, result, why", [
+    (30.0, 1e9, M.MAV_MISSION_INVALID_PARAM7, "above the ceiling"),  # RTL would climb towards it for ever
+    (20e3, 5.0, M.MAV_MISSION_INVALID_PARAM5_X, "from home, beyond"),  # RTL_TYPE 1/5 would fly 20 km
+])
+def test_a_rally_point_beyond_the_vehicles_bounds_is_refused_and_the_old_list_kept(north_m, z_m, result, why):
+    v = InProcessVehicle()
+    c = v.client("api")
+    home = home_of(c)
+    assert upload(c, [rally_point(0, home, 30.0, 0.0)], RALLY) == M.MAV_MISSION_ACCEPTED
+    assert upload(c, [rally_point(0, home, 30.0, 0.0), rally_point(1, home, north_m, 0.0, z_m)], RALLY) == result
+    assert why in c.text(lambda t: t.startswith("rally point list refused"))
+    assert len(download(c, RALLY)) == 1 and len(v.commander.rally_points) == 1
