@@ -17,6 +17,8 @@ import sys
 import threading
 import time
 
+import pytest
+from cli_process import Proc
 from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
@@ -115,14 +117,32 @@ class Observer:
         self.mav.close()
 
 
-def start(spawn, tmp_path):
-    inst, vehicle = start_vehicle(spawn, tmp_path, CLIENT_PACED_SPEED)
-    proxy = MavProxy(inst, tmp_path)
-    return inst, vehicle, proxy
+@pytest.fixture(scope="module")
+def started(tmp_path_factory):
+    """(instance, vehicle, MAVProxy): one vehicle and one MAVProxy for the module's tests, in their order (a vehicle,
+    a MAVProxy and its parameter download less to wait for). The first reads what MAVProxy printed from its start
+    and the vehicle's defaults, and leaves it as the second finds a new one: disarmed on the ground in LOITER, its
+    parameters at their defaults."""
+    d = tmp_path_factory.mktemp("mavproxy")
+    procs, proxy = [], None
+
+    def spawn(args):
+        procs.append(Proc([str(a) for a in args], d))
+        return procs[-1]
+
+    try:
+        inst, vehicle = start_vehicle(spawn, d, CLIENT_PACED_SPEED)
+        proxy = MavProxy(inst, d)
+        yield inst, vehicle, proxy
+    finally:
+        if proxy is not None:
+            proxy.close()
+        for p in procs:
+            p.kill()
 
 
-def test_mavproxy_connects_fetches_parameters_sets_modes_and_arms(spawn, tmp_path):
-    inst, vehicle, proxy = start(spawn, tmp_path)
+def test_mavproxy_connects_fetches_parameters_sets_modes_and_arms(started):
+    inst, vehicle, proxy = started
     observer = None
     try:
         m, detected_at, _ = proxy.expect(r"Detected vehicle (\d+):(\d+)")
@@ -172,8 +192,14 @@ def test_mavproxy_connects_fetches_parameters_sets_modes_and_arms(spawn, tmp_pat
         proxy.expect(r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED", mark)
         proxy.expect(r"^DISARMED", mark)
         observer.recv("HEARTBEAT", lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, timeout=5)
+        # As a new vehicle, for the module's next test (the `started` fixture): MIS_TAKEOFF_ALT back to its default.
+        default = BY_NAME["MIS_TAKEOFF_ALT"].default
+        proxy.send(f"param set MIS_TAKEOFF_ALT {default:g}")
+        deadline = time.monotonic() + 5
+        while not math.isclose(observer.param("MIS_TAKEOFF_ALT"), default, rel_tol=1e-6):
+            assert time.monotonic() < deadline, proxy.text()
+            time.sleep(0.2)
     finally:
-        proxy.close()
         if observer is not None:
             observer.close()
 
@@ -183,8 +209,8 @@ def wpl_line(seq, lat, lon, alt, command=M.MAV_CMD_NAV_WAYPOINT, p1=0.0, p2=0.5)
     return f"{seq}\t0\t{frame}\t{command}\t{p1}\t{p2}\t0\t0\t{lat:.8f}\t{lon:.8f}\t{alt:.3f}\t1"
 
 
-def test_mavproxy_loads_lists_and_flies_a_mission(spawn, tmp_path):
-    inst, vehicle, proxy = start(spawn, tmp_path)
+def test_mavproxy_loads_lists_and_flies_a_mission(started, tmp_path):
+    inst, vehicle, proxy = started
     observer = None
     try:
         proxy.expect(r"Received (\d+) parameters")
@@ -221,6 +247,5 @@ def test_mavproxy_loads_lists_and_flies_a_mission(spawn, tmp_path):
         pos = observer.recv("LOCAL_POSITION_NED")
         assert math.hypot(pos.x - 0.0, pos.y - 4.0) < 1.0 and abs(pos.z + 3.0) < 0.5
     finally:
-        proxy.close()
         if observer is not None:
             observer.close()
