@@ -576,7 +576,9 @@ class Commander:
             dx, dy, dz = rally.destination((x, y), self.home, self.rally_points, st.rtl_type, landing)
             near = math.hypot(x - dx, y - dy) < st.rtl_min_dist_m
             top = z if near else max(z, dz + st.rtl_alt_m)
-            self.reference = _route([(x, y, z), (x, y, top), (dx, dy, top), (dx, dy, hz - 0.3)], self._t,
+            # down to the ground (z 0, as a landing), not to home's height: a home set in the air (DO_SET_HOME
+            # here, in flight) is landed under, as PX4's RTL lands with its land detector
+            self.reference = _route([(x, y, z), (x, y, top), (dx, dy, top), (dx, dy, min(hz, 0.0) - 0.3)], self._t,
                                     [st.climb_speed_mps, self.cruise_speed_mps, st.land_speed_mps], yaw)
 
     def _goto(self, request: Reposition, here: tuple, yaw: float) -> None:

@@ -5,6 +5,7 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import common as M
+from test_commands_inprocess import take_off
 from test_geofence_rally_inprocess import RALLY, download, home_of, rally_point, upload
 from vehicle_harness import InProcessVehicle
 
@@ -21,3 +22,15 @@ def test_a_rally_point_beyond_the_vehicles_bounds_is_refused_and_the_old_list_ke
     assert upload(c, [rally_point(0, home, 30.0, 0.0), rally_point(1, home, north_m, 0.0, z_m)], RALLY) == result
     assert why in c.text(lambda t: t.startswith("rally point list refused"))
     assert len(download(c, RALLY)) == 1 and len(v.commander.rally_points) == 1
+
+
+def test_rtl_to_a_home_set_here_in_flight_lands_on_the_ground_under_it():
+    """DO_SET_HOME param1 1 in the air puts home at the height flown (PX4's setHomePosition); PX4's RTL then lands
+    with its land detector. The return used to aim 0.3 m under home's height and hover there for ever."""
+    v = InProcessVehicle()
+    api = v.client("api")
+    take_off(v, api)
+    assert api.command(M.MAV_CMD_DO_SET_HOME, 1).result == M.MAV_RESULT_ACCEPTED and v.commander.home[2] > 2.0
+    assert api.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == M.MAV_RESULT_ACCEPTED
+    v.run_until(lambda: v.commander.status.landed, 10.0, "the landing under home")
+    assert v.state.z_m < 0.1
