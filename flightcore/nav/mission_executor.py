@@ -36,6 +36,8 @@ from flightproto.mission_state import MissionState
 LAND_BELOW_M = -0.3  # aim under the ground so the touchdown is firm; the land detector ends it
 _INSTANT = ("speed", "roi", "roi_none", "set_home", "land_start", "jump")
 _THROUGH_INTO = ("waypoint", "loiter", "loiter_unlim", "land")  # what a waypoint may be flown through toward
+MAX_JUMP_ITERATION = 10  # PX4's MissionBase::MAX_JUMP_ITERATION: jumps read in a row before it gives up
+_MAX_WALK = 11  # instant items walked per mission item, at most, between two items that fly
 
 
 def leg(start, end, t0: float, h_speed: float, v_speed: float, yaw: float, yaw_end: float | None = None):
@@ -163,12 +165,18 @@ class MissionExecutor:
 
     def _walk(self, state) -> None:
         """Apply the instant items from `current` on, following DO_JUMPs with their counters, up to the next item
-        that flies (or the end)."""
-        for _ in range(len(self.items) * (1 + sum(it.repeat for it in self.items if it.kind == "jump")) + 1):
+        that flies (or the end). Bounded as PX4's getNonJumpItem is (MAX_JUMP_ITERATION jumps in a row), and to
+        _MAX_WALK instant items: a loop of jumps that flies nothing for thousands of repeats would otherwise run in
+        one tick (PX4 takes one item per navigator cycle); past either bound the mission ends there."""
+        in_a_row = 0
+        for _ in range(_MAX_WALK * len(self.items) + 1):
             if self.current >= len(self.items) or self.items[self.current].kind not in _INSTANT:
                 return
             i, item = self.current, self.items[self.current]
             if item.kind == "jump":
+                in_a_row += 1
+                if in_a_row > MAX_JUMP_ITERATION:
+                    break
                 done = self._jumps.get(i, 0)
                 if done < item.repeat:
                     self._jumps[i] = done + 1
@@ -176,6 +184,7 @@ class MissionExecutor:
                 else:
                     self.current += 1
                 continue  # PX4 reports no MISSION_ITEM_REACHED for a jump
+            in_a_row = 0
             if item.kind == "speed":
                 self._speed = item.speed_mps  # None: back to the cruise speed
             elif item.kind == "roi":
@@ -186,17 +195,21 @@ class MissionExecutor:
                 self.home_request = (state.x_m, state.y_m, 0.0) if item.use_current else (*item.xy, item.z)
             self.reached.append(i)
             self.current += 1
+        self.current = len(self.items)  # a bound was hit: nothing flies from here
 
     def _peek(self, start: int):
         """The next item that flies from `start` on, as `_walk` would find it (counters read, not changed); None
         when the mission ends first."""
-        i, jumps = start, dict(self._jumps)
-        for _ in range(len(self.items) * (1 + sum(it.repeat for it in self.items if it.kind == "jump")) + 1):
+        i, jumps, in_a_row = start, dict(self._jumps), 0
+        for _ in range(_MAX_WALK * len(self.items) + 1):
             if i >= len(self.items):
                 return None
             item = self.items[i]
             if item.kind not in _INSTANT:
                 return item
+            in_a_row = in_a_row + 1 if item.kind == "jump" else 0
+            if in_a_row > MAX_JUMP_ITERATION:
+                return None
             if item.kind == "jump" and jumps.get(i, 0) < item.repeat:
                 jumps[i] = jumps.get(i, 0) + 1
                 i = item.jump_to

@@ -1,0 +1,65 @@
+"""Review of issue 15's missions and sticks: regressions for what a hostile mission or stick stream broke."""
+
+from __future__ import annotations
+
+import math
+import time
+
+from pymavlink.dialects.v20 import common as M
+
+from flightcore.nav.mission import WireItem, parse_mission
+from flightcore.nav.mission_executor import MissionExecutor
+from flightmath.geo import DEFAULT_HOME
+
+MIS, LOC = M.MAV_FRAME_MISSION, M.MAV_FRAME_LOCAL_NED
+
+
+def _wp(seq, north_m):
+    return WireItem(seq, LOC, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, math.nan, int(north_m * 1e4), 0, -3.0)
+
+
+def _jump(seq, to, repeat):
+    return WireItem(seq, MIS, M.MAV_CMD_DO_JUMP, 0, 1, to, repeat, 0, 0, 0, 0, 0.0)
+
+
+class _Here:
+    x_m = y_m = 0.0
+    z_m = 3.0
+
+
+def test_a_jump_loop_that_flies_nothing_for_65535_repeats_does_not_hang_a_tick():
+    """Accepted at upload (each jump target leads to a waypoint while its jumps are taken), but once DO_JUMP 1 is
+    spent, the jumps 2..11 bounce off it 65535 times each, all inside one tick: 4 s for 10 of them before the fix,
+    minutes for 100. PX4's getNonJumpItem gives up after 10 jump reads in a row (MAX_JUMP_ITERATION)."""
+    k = 10
+    items = [_wp(0, 5), _jump(1, 2 + k, 1)] + [_jump(2 + i, 1, 65535) for i in range(k)] + \
+        [_wp(2 + k, 10), _jump(3 + k, 2, 1)]
+    ok, refused = parse_mission(items, DEFAULT_HOME)
+    assert refused is None
+    ex = MissionExecutor()
+    ex.load(ok)
+    ex.current = 1
+    ex._walk(_Here)
+    assert ex.current == 2 + k  # the first DO_JUMP flies on to the waypoint after the loop
+    ex.current = 3 + k
+    t0 = time.perf_counter()
+    ex._walk(_Here)
+    peeked = ex._peek(3 + k)
+    assert time.perf_counter() - t0 < 0.05
+    assert ex.current == len(ok) and peeked is None  # given up as PX4 gives up: the mission ends there
+
+
+def test_nested_jumps_still_fly_their_repeats():
+    """A loop of two waypoints repeated twice: the bound leaves ordinary DO_JUMPs alone."""
+    ok, refused = parse_mission([_wp(0, 5), _wp(1, 10), _jump(2, 0, 2), _wp(3, 15)], DEFAULT_HOME)
+    assert refused is None
+    ex = MissionExecutor()
+    ex.load(ok)
+    order = []
+    for _ in range(8):
+        ex._walk(_Here)
+        if ex.current >= len(ok):
+            break
+        order.append(ex.current)
+        ex.current += 1
+    assert order == [0, 1, 0, 1, 0, 1, 3]
