@@ -34,3 +34,14 @@ def test_rtl_to_a_home_set_here_in_flight_lands_on_the_ground_under_it():
     assert api.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == M.MAV_RESULT_ACCEPTED
     v.run_until(lambda: v.commander.status.landed, 10.0, "the landing under home")
     assert v.state.z_m < 0.1
+
+
+def test_the_longest_message_interval_is_answered_not_failed():
+    """SET_MESSAGE_INTERVAL of 1e30 µs was kept as 2³¹ µs, one more than MESSAGE_INTERVAL's int32 holds: the
+    GET_MESSAGE_INTERVAL after it could not be packed and was answered FAILED."""
+    v = InProcessVehicle()
+    api = v.client("api")
+    assert api.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ODOMETRY, 1e30).result == M.MAV_RESULT_ACCEPTED
+    assert api.command(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ODOMETRY).result == M.MAV_RESULT_ACCEPTED
+    mi = api.last["MESSAGE_INTERVAL"]
+    assert (mi.message_id, mi.interval_us) == (M.MAVLINK_MSG_ID_ODOMETRY, 2**31 - 1) and v.face.commands.failed == 0

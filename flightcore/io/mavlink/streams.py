@@ -130,7 +130,8 @@ class Streams:
         if not math.isfinite(interval_us):
             return f"message interval: {interval_us} us is not a finite number"  # ASCII: pymavlink reads it so
         self.interval_us[name] = (_default_us(name) if interval_us == 0 else -1 if interval_us < 0
-                                  else max(1, int(min(interval_us, 2**31))))  # 0 < interval < 1 µs is not "off"
+                                  else max(1, int(min(interval_us, 2**31 - 1))))  # 0 < interval < 1 µs is not "off"
+        # (at most int32's largest: MESSAGE_INTERVAL.interval_us is an int32, and GET_MESSAGE_INTERVAL says it)
         self._due_us.pop(name, None)  # a new rate starts now, as PX4's stream object restarts
         self._changed()
         return None
