@@ -316,6 +316,7 @@ class MissionExecutor:
             v_xy = P.corner_speed(prev_point, target, point, self._radius, cruise, acc, jerk, traj_p)
             v = min(P.line_speed_limit(u_in, v_xy, climb), P.line_speed_limit(u_out, v_xy, climb))
             d = min(self._radius, 0.45 * math.dist(start, target), 0.45 * n_out)
+            v = P.reachable_speed(v0, v, math.dist(start, target) - d, acc, jerk)
             if v >= P.MIN_CORNER_SPEED_MPS and d > 0.05:
                 corner = P.Corner.plan(target, u_in, u_out, d, v)
         vmax = P.line_speed_limit(u_in, cruise, climb)

@@ -70,6 +70,18 @@ def own_stop_speed(distance_m: float, accel: float, jerk: float) -> float:
     return lo
 
 
+def reachable_speed(v0: float, v_want: float, distance_m: float, accel: float, jerk: float) -> float:
+    """The highest speed up to `v_want` that this module's ramp reaches from v0 within `distance_m` (a turn's speed
+    after a short leg from rest: else Line.plan's too-short case would ask beyond MPC_ACC_HOR/MPC_JERK_AUTO)."""
+    if v_want <= v0 or ramp_distance(v0, v_want, accel, jerk) <= distance_m:
+        return v_want
+    lo, hi = v0, v_want
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ramp_distance(v0, mid, accel, jerk) <= distance_m else (lo, mid)
+    return lo
+
+
 def corner_speed(prev, target, nxt, radius_m: float, cruise_mps: float, accel: float = MPC_ACC_HOR,
                  jerk: float = MPC_JERK_AUTO, traj_p: float = MPC_XY_TRAJ_P) -> float:
     """The horizontal speed at `target` flying from `prev` on to `nxt` (PX4's computeStartXYSpeedFromWaypoints

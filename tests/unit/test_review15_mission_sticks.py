@@ -63,3 +63,31 @@ def test_nested_jumps_still_fly_their_repeats():
         order.append(ex.current)
         ex.current += 1
     assert order == [0, 1, 0, 1, 0, 1, 3]
+
+
+def _fly(items, seconds, dt=0.001):
+    """The executor with a vehicle that is always on its reference → the reference at every tick."""
+    from flightcore.control.trajectories import Hover
+    from flightcore.nav.settings import FlightSettings
+    from flightmath.state import MeasuredState
+
+    ex, s, ref, out, t = MissionExecutor(), FlightSettings(), Hover(0.0, 0.0, 3.0, 0.0), [], 0.0
+    ex.load(tuple(items))
+    while t < seconds and not ex.complete:
+        r = ref.at(t)
+        new, _ = ex.update(t, MeasuredState(r.x_m, r.y_m, r.z_m, r.vx_mps, r.vy_mps, r.vz_mps, 0, 0, r.yaw_rad, 0, 0,
+                                            0), r, False, s)
+        ref = new if new is not None else ref
+        out.append(ref.at(t))
+        t += dt
+    return out
+
+
+def test_a_turn_after_a_short_leg_from_rest_stays_within_mpc_acc_hor():
+    """Wp 1 → wp 2 is 2 m from a stop, then a straight 26 m on: the turn's speed at wp 2 (PX4's corner speed, 4 m/s)
+    cannot be reached in 2 m, and Line.plan's too-short case reached it anyway at 16 m/s² (MPC_ACC_HOR is 3)."""
+    from flightcore.nav.mission import MissionItem as I
+
+    refs = _fly([I("waypoint", (2.0, 0.0), 3.0), I("waypoint", (2.0, 0.5), 3.0), I("waypoint", (4.0, 0.5), 3.0),
+                 I("waypoint", (30.0, 0.5), 3.0)], 20.0)
+    assert max(math.hypot(r.ax_mps2, r.ay_mps2) for r in refs) <= 3.0 + 1e-6
