@@ -108,6 +108,11 @@ def every_cpu():
 
 
 LAYERS = ("unit", "closed_loop", "process", "compat", "browser")
+# Under xdist, the order single tests are handed out in: the unit layer first still, then the longest — a compat
+# test is a vehicle and a client flying for 5-10 s, a process test mostly 0-5 s — and the closed-loop layer's
+# (most under a second) last, so that the two workers run out of work within a second of each other instead of
+# one waiting out the other's last flight. (Groups go out before any single test, largest first, whatever this.)
+XDIST_ORDER = ("unit", "compat", "process", "closed_loop", "browser")
 
 
 def pytest_collection_modifyitems(config, items):
@@ -116,14 +121,15 @@ def pytest_collection_modifyitems(config, items):
     Under xdist (`--dist loadgroup`) tests go to whichever worker is free, one at a time, except for groups that
     stay on one worker: the browser layer (one browser, and two would starve everything else of CPU), and the
     tests of a module that share a module-scoped fixture (made once). xdist hands out the largest groups first,
-    so the long browser tests start early instead of last."""
+    so the long browser tests start early instead of last, and the single tests in XDIST_ORDER."""
     here = Path(__file__).resolve().parent
+    layers = XDIST_ORDER if os.environ.get("PYTEST_XDIST_WORKER") else LAYERS
     order = {}
     for item in items:
         layer = Path(item.fspath).resolve().relative_to(here).parts[0]
         assert layer in LAYERS, f"{item.nodeid}: a test lives in one of tests/{{{','.join(LAYERS)}}}/"
         item.add_marker(getattr(pytest.mark, layer))
-        order[item.nodeid] = LAYERS.index(layer)
+        order[item.nodeid] = layers.index(layer)
         shared = sorted(name for name, defs in item._fixtureinfo.name2fixturedefs.items()
                         if defs and defs[-1].scope == "module")
         if layer == "browser":
