@@ -19,7 +19,7 @@ import math
 import os
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum
 from pathlib import Path
 
@@ -100,6 +100,25 @@ _PX4 = (  # (PX4 name, Px4PidGains field, unit, max, description)
 )
 _PX4_DEGREES = (("MPC_TILTMAX_AIR", "mpc_tiltmax_air_rad"), ("MC_ROLLRATE_MAX", "mc_rollrate_max_rad"),
                 ("MC_YAWRATE_MAX", "mc_yawrate_max_rad"))  # degrees in the parameter, radians in the gains
+
+
+# Identity and setup parameters ground stations read on PX4 (docs/mavlink.md, "Identity and standard parameters").
+# MAV_SYS_ID is the HEARTBEAT's sysid from the next boot (its default is 1 + instance: ParamStore(defaults=...), as
+# PX4's init.d-posix/rcS sets it); the others are fixed (min = max) at what this vehicle is: PX4 SITL's quad on the
+# simulator's MAVLink API (airframe 10015, gazebo-classic iris), its simulated sensors' device ids as PX4 SITL's rcS
+# sets them (so QGroundControl's sensor setup shows them calibrated), no RC (RC_MAP_* unassigned, PX4's default).
+_IDENTITY = (
+    _int("MAV_SYS_ID", 1, 1, 255, "MAVLink system id (the HEARTBEAT's sysid): applies at the next boot"),
+    _int("MAV_COMP_ID", 1, 1, 1, "MAVLink component id: the autopilot, 1 (fixed here)"),
+    _int("SYS_AUTOSTART", 10015, 10015, 10015, "airframe: PX4 SITL's quadrotor on the simulator MAVLink API "
+         "(10015 gazebo-classic iris; fixed)"),
+    _int("SYS_HITL", 0, 0, 0, "hardware in the loop: 0, this is software in the loop (fixed)"),
+    _int("CAL_GYRO0_ID", 1310988, 1310988, 1310988, "gyro 0 device id: PX4 SITL's simulated IMU (fixed)"),
+    _int("CAL_ACC0_ID", 1310988, 1310988, 1310988, "accelerometer 0 device id: PX4 SITL's simulated IMU (fixed)"),
+    _int("CAL_MAG0_ID", 197388, 197388, 197388, "magnetometer 0 device id: PX4 SITL's simulated mag (fixed)"),
+    *(_int(f"RC_MAP_{axis}", 0, 0, 0, f"RC channel of {axis.lower()}: 0 unassigned (no RC here; fixed)")
+      for axis in ("ROLL", "PITCH", "YAW", "THROTTLE", "FLTMODE")),
+)
 
 
 def _declare(g: GainSet) -> tuple[ParamDef, ...]:
@@ -199,6 +218,7 @@ def _declare(g: GainSet) -> tuple[ParamDef, ...]:
         _int("COM_TAKEOVER_ACT", 0, 0, 1, "a core that starts with the vehicle flying takes it over, then: "
              "0 holds, 1 lands"),
     ]
+    defs += _IDENTITY
     return tuple(defs)
 
 
@@ -223,11 +243,15 @@ class SetResult:
 class ParamStore:
     """Current values by name, in declaration order (the PARAM_VALUE index)."""
 
-    def __init__(self, path: Path | None = None, config: str = "realistic"):
+    def __init__(self, path: Path | None = None, config: str = "realistic", defaults: dict | None = None):
+        """`defaults`: {name: value} replacing declared defaults in this store, as PX4's `param set-default`
+        (MAV_SYS_ID 1 + instance); a value still unchanged is not written to the file."""
         if config not in DECLARATIONS:
             raise ValueError(f"unknown config {config!r}; choose one of {', '.join(DECLARATIONS)}")
         self.path = Path(path) if path is not None else None
         self.defs = DECLARATIONS[config]
+        if defaults:
+            self.defs = tuple(replace(d, default=defaults[d.name]) if d.name in defaults else d for d in self.defs)
         self.by_name = {p.name: p for p in self.defs}
         self.values: dict[str, float] = {p.name: p.default for p in self.defs}
         self.load_warnings: list[str] = []
