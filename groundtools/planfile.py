@@ -272,7 +272,7 @@ def _point(v, where: str, n: int) -> tuple[float, ...]:
         raise ValueError(f"{where}: expected [latitude, longitude{', altitude' if n == 3 else ''}], got {v!r}")
     p = tuple(_number(x, f"{where}[{k}]") for k, x in enumerate(v))
     _x_y(M.MAV_FRAME_GLOBAL, p[0], p[1], lambda name: f"{where}[{int(name[-1]) - 5}]")
-    if n == 3 and not math.isfinite(p[2]):
+    if n == 3 and not (math.isfinite(p[2]) and abs(p[2]) <= FLOAT32_MAX):  # z is a float32 on the wire
         raise ValueError(f"{where}[2]: expected a finite altitude, got {p[2]}")
     return p
 
@@ -326,7 +326,7 @@ def _geofence(doc, source: str) -> list[MissionItem]:
             raise ValueError(f"{at}.circle: expected an object, got {_kind(c)}")
         lat, lon = _point(_key(c, "center", f"{at}.circle"), f"{at}.circle.center", 2)
         radius = _number(_key(c, "radius", f"{at}.circle"), f"{at}.circle.radius")
-        if not math.isfinite(radius):
+        if not (math.isfinite(radius) and abs(radius) <= FLOAT32_MAX):  # param1 is a float32 on the wire
             raise ValueError(f"{at}.circle.radius: expected a finite radius, got {radius}")
         out.append(MissionItem(cmd, FENCE_FRAME, radius, x=round(lat * 1e7), y=round(lon * 1e7)))
     if doc.get("breachReturn") is not None:

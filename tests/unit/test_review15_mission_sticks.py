@@ -91,3 +91,34 @@ def test_a_turn_after_a_short_leg_from_rest_stays_within_mpc_acc_hor():
     refs = _fly([I("waypoint", (2.0, 0.0), 3.0), I("waypoint", (2.0, 0.5), 3.0), I("waypoint", (4.0, 0.5), 3.0),
                  I("waypoint", (30.0, 0.5), 3.0)], 20.0)
     assert max(math.hypot(r.ax_mps2, r.ay_mps2) for r in refs) <= 3.0 + 1e-6
+
+
+def test_a_plan_fence_or_rally_value_beyond_float32_is_refused_by_name_not_crashing_the_upload():
+    """A circle radius or rally altitude of 1e39 was read, then MISSION_ITEM_INT's float32 could not pack it:
+    `flightstack fly` and the page died mid-upload with OverflowError instead of naming the field."""
+    import json
+
+    import pytest
+
+    from groundtools.planfile import parse_plan
+
+    def plan(geofence=None, rally=None):
+        doc = {"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+               "mission": {"version": 2, "items": [], "plannedHomePosition": [47.397742, 8.545594, 488.0],
+                           "firmwareType": 12, "vehicleType": 2},
+               "geoFence": geofence or {"version": 2, "polygons": [], "circles": []},
+               "rallyPoints": rally or {"version": 2, "points": []}}
+        return json.dumps(doc)
+
+    huge = {"version": 2, "circles": [{"version": 1, "inclusion": True,
+                                       "circle": {"center": [47.3977, 8.5456], "radius": 1e39}}]}
+    with pytest.raises(ValueError, match=r"geoFence.circles\[0\].circle.radius"):
+        parse_plan(plan(geofence=huge))
+    with pytest.raises(ValueError, match=r"rallyPoints.points\[0\]\[2\]"):
+        parse_plan(plan(rally={"version": 2, "points": [[47.3977, 8.5456, 1e39]]}))
+    ok = parse_plan(plan(geofence={"version": 2, "circles": [{"version": 1, "inclusion": True, "circle": {
+        "center": [47.3977, 8.5456], "radius": 3.0e38}}]}))
+    mav = M.MAVLink(None)
+    for it in ok.fence:  # what is read packs
+        M.MAVLink_mission_item_int_message(1, 1, 0, it.frame, it.command, 0, 1, it.param1, it.param2, it.param3,
+                                           it.param4, it.x, it.y, it.z, 1).pack(mav)
