@@ -56,17 +56,33 @@ class Setpoint:
     acceleration: tuple | None
     yaw_rad: float | None
     yaw_rate_radps: float | None
+    free_axes: tuple = ()  # position axes (0 x, 1 y, 2 z) the mask ignores: there `position` is where the vehicle
+    # was, and the axis flies the velocity from it (PX4 sets the component NaN: not position-controlled)
 
 
-def setpoint_from_ned(t_s: float, type_mask: int, pos_ned, vel_ned, acc_ned, yaw_ned, yaw_rate_ned):
+def setpoint_from_ned(t_s: float, type_mask: int, pos_ned, vel_ned, acc_ned, yaw_ned, yaw_rate_ned, here=None):
     """A setpoint in MAV_FRAME_LOCAL_NED (or a global one made local) → (Setpoint, "") or (None, reason). A vector
-    is used unless all three of its components are ignored. Only the fields the mask keeps are checked."""
+    is used unless all three of its components are ignored; as PX4's mavlink_receiver reads LOCAL_NED, each ignored
+    component of a used vector is left uncontrolled: a position axis flies the velocity from where the vehicle is
+    (`here`, its MeasuredState: e.g. x, y held with z by vz), an ignored velocity or acceleration component is no
+    feed-forward (0). Only the fields the mask keeps are checked."""
     def used(mask):
         return not (type_mask & mask) == mask
 
-    return _checked(t_s, type_mask, ned_to_nwu(pos_ned) if used(IGNORE_POS) else None,
-                    ned_to_nwu(vel_ned) if used(IGNORE_VEL) else None,
-                    ned_to_nwu(acc_ned) if used(IGNORE_ACC) else None, yaw_ned, yaw_rate_ned)
+    pos = ned_to_nwu(pos_ned) if used(IGNORE_POS) else None
+    free = tuple(i for i in range(3) if type_mask & (1 << i)) if pos is not None else ()
+    if free:
+        if here is None:
+            return None, "offboard position with ignored components: no state estimate yet"
+        now = (here.x_m, here.y_m, here.z_m)
+        pos = tuple(now[i] if i in free else pos[i] for i in range(3))
+    return _checked(t_s, type_mask, pos, _masked(vel_ned, type_mask >> 3) if used(IGNORE_VEL) else None,
+                    _masked(acc_ned, type_mask >> 6) if used(IGNORE_ACC) else None, yaw_ned, yaw_rate_ned, free)
+
+
+def _masked(v_ned, bits: int) -> tuple:
+    """A NED vector in NWU with the components its three mask bits ignore set to 0."""
+    return ned_to_nwu(tuple(0.0 if bits & (1 << i) else c for i, c in enumerate(v_ned)))
 
 
 # SET_POSITION_TARGET_LOCAL_NED's frames (MAV_FRAME_*). PX4 flies LOCAL_NED and BODY_NED only; the others are
@@ -93,7 +109,7 @@ def setpoint_in_frame(t_s: float, frame: int, type_mask: int, pos, vel, acc, yaw
     - LOCAL_FRD (spec): the forward axis the vehicle's heading in the horizontal plane, the origin the local one.
     """
     if frame == LOCAL_NED:
-        return setpoint_from_ned(t_s, type_mask, pos, vel, acc, yaw_ned, yaw_rate_ned)
+        return setpoint_from_ned(t_s, type_mask, pos, vel, acc, yaw_ned, yaw_rate_ned, here)
     name = FRAME_NAMES.get(frame)
     if name is None:
         return None, f"offboard frame {frame} is not supported"
@@ -125,7 +141,7 @@ def setpoint_in_frame(t_s: float, frame: int, type_mask: int, pos, vel, acc, yaw
                     world(acc) if used(IGNORE_ACC) else None, yaw_ned, yaw_rate_ned)
 
 
-def _checked(t_s: float, type_mask: int, pos, vel, acc, yaw_ned, yaw_rate_ned):
+def _checked(t_s: float, type_mask: int, pos, vel, acc, yaw_ned, yaw_rate_ned, free_axes: tuple = ()):
     """NWU vectors (None: ignored) and the mask's yaw fields → (Setpoint, "") or (None, reason)."""
     yaw = yaw_ned_to_nwu(yaw_ned) if not type_mask & IGNORE_YAW else None
     rate = yaw_ned_to_nwu(yaw_rate_ned) if not type_mask & IGNORE_YAW_RATE else None
@@ -140,7 +156,7 @@ def _checked(t_s: float, type_mask: int, pos, vel, acc, yaw_ned, yaw_rate_ned):
     for name, v in (("yaw", yaw), ("yaw rate", rate)):
         if v is not None and not (math.isfinite(v) and abs(v) <= 100.0):
             return None, f"offboard {name} {v} is not finite"
-    return Setpoint(t_s, pos, vel, acc, yaw, rate), ""
+    return Setpoint(t_s, pos, vel, acc, yaw, rate, free_axes), ""
 
 
 class OffboardReference:
@@ -164,6 +180,9 @@ class OffboardReference:
             pos = tuple(o + (v + 0.5 * a * dt) * dt for o, v, a in zip(self.origin, self.v0, acc, strict=True))
         elif sp.position is None:  # velocity control: the position reference moves with it
             pos = tuple(o + v * dt for o, v in zip(self.origin, vel, strict=True))
+        elif sp.free_axes:  # those axes fly the velocity from where the vehicle was
+            pos = tuple(p + v * dt if i in sp.free_axes else p
+                        for i, (p, v) in enumerate(zip(sp.position, vel, strict=True)))
         else:
             pos = sp.position
         rate = sp.yaw_rate_radps or 0.0

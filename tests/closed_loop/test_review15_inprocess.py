@@ -45,3 +45,23 @@ def test_the_longest_message_interval_is_answered_not_failed():
     assert api.command(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ODOMETRY).result == M.MAV_RESULT_ACCEPTED
     mi = api.last["MESSAGE_INTERVAL"]
     assert (mi.message_id, mi.interval_us) == (M.MAVLINK_MSG_ID_ODOMETRY, 2**31 - 1) and v.face.commands.failed == 0
+
+
+def test_offboard_x_y_position_with_z_by_velocity_climbs_as_px4_flies_it():
+    """LOCAL_NED with the z position ignored and vz used (x, y held, climb at 0.5 m/s): PX4 leaves the ignored
+    component NaN, uncontrolled. The whole position vector used to be flown, its ignored z 0: the ground."""
+    v = InProcessVehicle()
+    api = v.client("api")
+    take_off(v, api)
+    m = v.record.measured
+    z0 = m.z_m
+    mask = (1 << 2) | (1 << 3) | (1 << 4) | (7 << 6) | (1 << 11)  # z, vx, vy, accelerations, yaw rate ignored
+    for i in range(100):
+        api.mav.set_position_target_local_ned_send(0, v.sysid, 1, M.MAV_FRAME_LOCAL_NED, mask, m.x_m, -m.y_m, 0.0,
+                                                   9.0, 9.0, -0.5, 0, 0, 0, 0, 0)  # vx, vy ignored: not flown
+        if i == 2:
+            assert api.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0).result == M.MAV_RESULT_ACCEPTED
+        v.run(0.02)
+    s = v.state
+    assert v.commander.status.mode.name == "OFFBOARD" and s.z_m > z0 + 0.5
+    assert math.hypot(s.x_m - m.x_m, s.y_m - m.y_m) < 0.2

@@ -67,7 +67,8 @@ class Setpoints:
                 return self._reject(t_us, f"offboard {problem}")
         vel, acc = (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz)
         if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
-            sp, reason = setpoint_from_ned(t_us * 1e-6, msg.type_mask, pos_ned, vel, acc, msg.yaw, msg.yaw_rate)
+            sp, reason = setpoint_from_ned(t_us * 1e-6, msg.type_mask, pos_ned, vel, acc, msg.yaw, msg.yaw_rate,
+                                           self.state())
         else:  # every frame converted to NWU here, once (flightcore.nav.offboard)
             sp, reason = setpoint_in_frame(t_us * 1e-6, msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z),
                                            vel, acc, msg.yaw, msg.yaw_rate, self.state())
