@@ -174,7 +174,9 @@ def item_problem(w, before: list, home: Home) -> Problem | None:
 
 
 def polygon_problem(v: list[tuple[float, float]]) -> str | None:
-    """Why a closed polygon (NWU vertices) is not a simple one: two edges that cross, or no area."""
+    """Why a closed polygon (NWU vertices) is not a simple one: two edges that cross, or no area. A vertex repeated
+    next to itself (a closed ring's last one, as GeoJSON writes it) is no edge: dropped here (PNPOLY skips it too)."""
+    v = [p for i, p in enumerate(v) if p != v[i - 1]] or v[:1]
     n = len(v)
     for i in range(n):
         a, b = v[i], v[(i + 1) % n]

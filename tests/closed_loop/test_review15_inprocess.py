@@ -6,7 +6,8 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 from test_commands_inprocess import take_off
-from test_geofence_rally_inprocess import RALLY, download, home_of, rally_point, upload
+from missionproto import fence_items
+from test_geofence_rally_inprocess import FENCE, RALLY, SQUARE, download, home_of, rally_point, upload
 from vehicle_harness import InProcessVehicle
 
 
@@ -65,3 +66,15 @@ def test_offboard_x_y_position_with_z_by_velocity_climbs_as_px4_flies_it():
     s = v.state
     assert v.commander.status.mode.name == "OFFBOARD" and s.z_m > z0 + 0.5
     assert math.hypot(s.x_m - m.x_m, s.y_m - m.y_m) < 0.2
+
+
+def test_a_fence_polygon_closed_as_a_ring_is_taken():
+    """A polygon whose last vertex repeats its first (a GeoJSON ring): PX4 takes it, and it is a simple polygon. The
+    self-crossing check read the zero-length closing edge as two edges that touch ("edges 0-1 and 3-4 cross")."""
+    v = InProcessVehicle()
+    c = v.client("api")
+    home = home_of(c)
+    kind, inclusion, vertices = SQUARE
+    assert upload(c, fence_items(home, [(kind, inclusion, vertices + vertices[:1])]), FENCE) == M.MAV_MISSION_ACCEPTED
+    fence = v.commander.fence
+    assert fence and fence.contains(0.0, 0.0) and not fence.contains(12.0, 0.0) and len(download(c, FENCE)) == 5
