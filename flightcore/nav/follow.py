@@ -51,6 +51,8 @@ class FollowSettings:
     responsiveness: float = 0.1  # FLW_TGT_RS
     altitude_mode: int = 0  # FLW_TGT_ALT_M: 0 2-D, 1 2-D + terrain, 2 3-D
     max_tangential_mps: float = 5.0  # FLW_TGT_MAX_VEL
+    max_speed_mps: float = 12.0  # MPC_XY_VEL_MAX, PX4's position control limit
+    acc_hor_mps2: float = 3.0  # MPC_ACC_HOR
 
 
 class TargetTrack:
@@ -115,9 +117,15 @@ class FollowTarget:
             self.filt_p, self.filt_v = list(meas), list(tr.vel)
         self._last_fix_t = tr.fix.t_s
         w, z = POSE_FILTER_OMEGA, POSE_FILTER_ZETA
-        for i in range(3):  # PX4's SecondOrderReferenceModel, rate fed forward
-            acc = w * w * (meas[i] - self.filt_p[i]) + 2.0 * z * w * (tr.vel[i] - self.filt_v[i])
-            self.filt_v[i] += acc * dt
+        acc = [w * w * (meas[i] - self.filt_p[i]) + 2.0 * z * w * (tr.vel[i] - self.filt_v[i]) for i in range(3)]
+        # PX4's SecondOrderReferenceModel, rate fed forward; its output goes through PX4's position control, which
+        # keeps the flight within MPC_ACC_HOR and MPC_XY_VEL_MAX: here the reference itself is kept within them (else
+        # a target fix 1 km away was chased at 140 m/s and overflown by a kilometre).
+        _clip_xy(acc, fs.acc_hor_mps2)
+        for i in range(3):
+            self.filt_v[i] += acc[i] * dt
+        _clip_xy(self.filt_v, fs.max_speed_mps)
+        for i in range(3):
             self.filt_p[i] += self.filt_v[i] * dt
         tp, tv = self.filt_p, self.filt_v
         if math.hypot(tv[0], tv[1]) >= COURSE_MIN_SPEED_MPS:
@@ -149,7 +157,13 @@ class FollowTarget:
         return self.last
 
 
+def _clip_xy(v: list, limit: float) -> None:
+    n = math.hypot(v[0], v[1])
+    if n > limit:
+        v[0], v[1] = v[0] * limit / n, v[1] * limit / n
+
+
 def follow_settings(s) -> FollowSettings:
     """The FLW_TGT_* values of a FlightSettings record (flightcore.nav.settings)."""
     return FollowSettings(s.follow_height_m, s.follow_distance_m, s.follow_angle_deg, s.follow_responsiveness,
-                          int(s.follow_altitude_mode), s.follow_max_vel_mps)
+                          int(s.follow_altitude_mode), s.follow_max_vel_mps, acc_hor_mps2=s.acc_hor_mps2)

@@ -122,3 +122,26 @@ def test_a_plan_fence_or_rally_value_beyond_float32_is_refused_by_name_not_crash
     for it in ok.fence:  # what is read packs
         M.MAVLink_mission_item_int_message(1, 1, 0, it.frame, it.command, 0, 1, it.param1, it.param2, it.param3,
                                            it.param4, it.x, it.y, it.z, 1).pack(mav)
+
+
+def test_a_follow_target_jumping_1_km_is_chased_within_mpc_xy_vel_max_and_mpc_acc_hor():
+    """The target filter's rate was fed to the controllers unbounded: a fix 1 km away asked 370 m/s of the
+    reference, and the in-process vehicle flew 138 m/s and 1 km past the target. PX4's position control keeps
+    FlightTaskAutoFollowTarget's setpoints within MPC_XY_VEL_MAX (12 m/s) and MPC_ACC_HOR."""
+    from flightcore.nav.follow import FollowSettings, FollowTarget, TargetFix, TargetTrack
+
+    track, fs, dt = TargetTrack(), FollowSettings(), 0.02
+    track.take(TargetFix(0.0, (10.0, 0.0, 0.0), (0.0, 0.0, 0.0)), fs.responsiveness)
+    follow = FollowTarget(track, (2.0, 0.0, 8.0), 0.0, 0.0)
+    t, here, v_prev, worst_v, worst_a = 0.0, (2.0, 0.0, 8.0), None, 0.0, 0.0
+    while t < 14.0:  # the chase (its arrival, the course turning over at the stop, is another matter)
+        if t >= 2.0:
+            track.take(TargetFix(t, (1000.0, 0.0, 0.0), (0.0, 0.0, 0.0)), fs.responsiveness)
+        r = follow.step(t, dt, here, 0.0, fs).at(t)
+        here = (r.x_m, r.y_m, r.z_m)  # a vehicle on its reference
+        v = (r.vx_mps, r.vy_mps)
+        worst_v = max(worst_v, math.hypot(*v))
+        if v_prev is not None:
+            worst_a = max(worst_a, math.hypot(v[0] - v_prev[0], v[1] - v_prev[1]) / dt)
+        v_prev, t = v, t + dt
+    assert worst_v <= 12.0 + 1e-6 and worst_a <= 3.0 + 1e-6, (worst_v, worst_a)
