@@ -21,6 +21,7 @@ from flightcore.control.controllers import make_controller
 from flightcore.control.controllers.gains import GainSet
 from flightcore.control.step import STOPPED, ControlStep
 from flightcore.control.types import Reference, Wrench
+from flightcore.nav.failures import Failures
 from flightmath.airframe import Airframe
 from flightmath.state import MeasuredState
 
@@ -55,6 +56,8 @@ class FlightCore:
         self.controller_name, self.gains, self.airframe = controller, gains, airframe
         self.step = ControlStep(make_controller(controller, gains, airframe), airframe, thrust_reversible)
         self.commander = commander
+        # Injected failures (flightcore.nav.failures): the commander's, so that its failsafes see them too.
+        self.failures = getattr(commander, "failures", None) or Failures()
         self.events: deque = deque()  # what the commander said (nav.commander.Event), reported between ticks
         if hasattr(commander, "on_event"):
             commander.on_event = self.events.append
@@ -96,6 +99,9 @@ class FlightCore:
             dt = (t_us - self.last_t_us) * 1e-6
         self.last_t_us = t_us
         t = t_us * 1e-6
+        failures = self.failures
+        if failures.active:  # an injected sensor failure: the state as the core's failed sensors give it
+            measured = failures.sensed(t, measured)
 
         commander = self.commander
         if self.ticks % COMMANDER_DIVISOR == 0:
@@ -114,6 +120,7 @@ class FlightCore:
         if out.nonfinite:
             self.nonfinite += 1
         ctl = self.step.controller
-        rec = self.last = _record((t_us, measured, True, status.mode, ref, ctl.attitude_sp, out.wrench, out.commands,
+        commands = failures.rotor_commands(out.commands) if failures.active else out.commands  # a motor off: 0
+        rec = self.last = _record((t_us, measured, True, status.mode, ref, ctl.attitude_sp, out.wrench, commands,
                                    out.rotor_speeds_radps, out.saturated, ctl.sigma, out.nonfinite))
         return rec

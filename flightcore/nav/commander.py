@@ -28,6 +28,7 @@ from flightcore.control.trajectories import Hover, Transition
 from flightcore.nav import failsafes, geofence, rally
 from flightcore.nav import orbit as orbits
 from flightcore.nav.battery import Battery
+from flightcore.nav.failures import Failures
 from flightcore.nav.follow import FollowTarget, TargetFix, TargetTrack, follow_settings
 from flightcore.nav.mission_executor import MissionExecutor
 from flightcore.nav.offboard import offboard_reference
@@ -284,6 +285,7 @@ class Commander:
         self.mission = MissionExecutor()
         self.fence = geofence.NO_FENCE  # the uploaded geofence as flown (set by the mission protocol)
         self.rally_points: tuple = ()  # NWU (x, y, z above home) of the uploaded rally points
+        self.failures = Failures()  # injected failures (flightcore.nav.failures); kept over a restart, as PX4's
         self.reset()
 
     def reset(self) -> None:
@@ -444,14 +446,15 @@ class Commander:
             self.fence, (s.x_m, s.y_m, s.z_m), (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps), self.home, self.settings)
         facts = failsafes.Facts(
             flying=st.armed and not st.landed, offboard_mode=st.mode is Mode.OFFBOARD,
-            battery_remaining=b.remaining, battery_percent=b.percent,
+            battery_remaining=0.0 if self.failures.battery_off else b.remaining,
+            battery_percent=0 if self.failures.battery_off else b.percent,
             from_home_m=math.hypot(s.x_m - hx, s.y_m - hy), above_home_m=s.z_m - hz,
             gcs_silent_s=None if self.gcs_heard_s is None else t - self.gcs_heard_s,
             offboard_silent_s=None if self._offboard_heard_s is None else t - self._offboard_heard_s,
             manual_silent_s=self._manual_silent_s(),
             manual_excepted=self._sticks_heard_s is not None and failsafes.manual_loss_excepted(
                 st.mode, self.settings.rc_loss_except),
-            outside_fence=outside)
+            outside_fence=outside, position_lost=self.failures.position_lost)
         self.failsafes, outcomes = failsafes.evaluate(facts, self.settings, self.failsafes)
         for o in outcomes:
             if o.ends_offboard:

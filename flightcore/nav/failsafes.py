@@ -23,6 +23,8 @@ The rows (the code below is the table; this is how it reads):
   fence (flightcore.nav.geofence; with GF_PREDICT at the predicted stopping point), in flight → GF_ACTION as PX4
   numbers it (2 hold, 3 return, 5 land; 4 terminate lands here; 1 warning only announces; 0 none says nothing, as
   PX4's failsafe, but the breach still shows in SYS_STATUS); again once back inside.
+- position lost: the estimate has no horizontal position (an injected GPS failure, flightcore.nav.failures), in
+  flight → land (PX4's mode fallback ends in Descend, shown as AUTO.LAND); again after "local position regained".
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ class Facts:
     manual_silent_s: float | None = None  # since the last MANUAL_CONTROL; None: no sticks heard (since arming)
     manual_excepted: bool = False  # the mode flown is one COM_RCL_EXCEPT excepts from the manual control loss
     outside_fence: bool = False  # outside the uploaded fence (flightcore.nav.geofence.breached)
+    position_lost: bool = False  # the estimate has no horizontal position (an injected GPS failure)
 
 
 class Idle(Enum):
@@ -118,6 +121,10 @@ FAILSAFES: tuple[Failsafe, ...] = (
              lambda f, s: f.offboard_silent_s is not None and f.offboard_silent_s > s.offboard_loss_s,
              "COM_OBL_RC_ACT", {0: HOLD, 1: RETURN, 2: LAND}, "offboard setpoints lost: failsafe, ",
              lambda f: f.offboard_mode, Idle.SILENT, Clear.WHEN_CONDITION_CLEARS, ends_offboard=True),
+    # PX4's mode fallback (failsafe.cpp checkModeFallback): a mode that needs a position cannot run → RTL → Land →
+    # Descend, which PX4 reports as AUTO.LAND; flown here as AUTO.LAND on the held position. No parameter picks it.
+    Failsafe("position lost", lambda f, s: f.position_lost, None, {}, "no local position: failsafe, ", _flying,
+             Idle.WAIT, Clear.WHEN_CONDITION_CLEARS, fixed=LAND, recovered="local position regained"),
     Failsafe("geofence", _outside, "GF_ACTION", {2: HOLD, 3: RETURN, 4: LAND, 5: LAND}, "geofence breached: ",
              _flying, Idle.WAIT, Clear.WHEN_CONDITION_CLEARS, silent=(0,)),
 )

@@ -37,6 +37,7 @@ class FlightSettings:
     battery_low: float = _param("BAT_LOW_THR", 0.15)  # share of the charge
     battery_critical: float = _param("BAT_CRIT_THR", 0.07)
     battery_drain_s: float = _param("SIM_BAT_DRAIN", 600.0)  # the simulated battery, drained at hover
+    failure_injection: int = _param("SYS_FAILURE_EN", 0)  # 1: MAV_CMD_INJECT_FAILURE accepted (nav.failures)
     # Orbit (flightcore.nav.orbit): PX4's FlightTaskOrbit parameters.
     orbit_radius_max_m: float = _param("MC_ORBIT_RAD_MAX", 1000.0)
     orbit_yaw_mode: int = _param("MC_ORBIT_YAW_MOD", 0)  # ORBIT_YAW_BEHAVIOUR when the command leaves it

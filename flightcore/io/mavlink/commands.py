@@ -19,9 +19,10 @@ from typing import NamedTuple
 from pymavlink.dialects.v20 import common as M
 
 from flightcore.io.mavlink.streams import NAMES_BY_ID
-from flightcore.nav import bounds, geofence
+from flightcore.nav import bounds, failures, geofence
 from flightcore.nav import orbit as orbits
-from flightcore.nav.commander import Arm, ChangeSpeed, Disarm, Orbit, Reposition, SetHome, SetMode, Takeoff
+from flightcore.nav.commander import (Arm, ChangeSpeed, Disarm, Event, Orbit, Reposition, SetHome, SetMode,
+                                      Takeoff)
 from flightmath.frames import ned_to_nwu, wrap_pi, yaw_ned_to_nwu
 from flightmath.geo import Home, geodetic_to_ned
 from flightproto.modes import Mode, mode_from_px4
@@ -89,6 +90,7 @@ class Commands:
             M.MAV_CMD_GET_MESSAGE_INTERVAL: self.get_message_interval,
             M.MAV_CMD_REQUEST_MESSAGE: self.request_message,
             M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self._sent("AUTOPILOT_VERSION", p),
+            M.MAV_CMD_INJECT_FAILURE: self.inject_failure,
         }
 
     def handle(self, link, msg) -> None:
@@ -301,6 +303,33 @@ class Commands:
         msg_id = int(round(p.p1)) if math.isfinite(p.p1) and 0 <= p.p1 < 65536 else 0  # uint16 on the wire
         self.asking.send(self.streams.mav.message_interval_encode(msg_id, self.streams.interval_of(p.p1)))
         return ACCEPTED, ""
+
+    def inject_failure(self, p: CommandArgs) -> Result:
+        """param1 FAILURE_UNIT, param2 FAILURE_TYPE, param3 the instance (0 all; PX4 counts from 1), each rounded as
+        PX4 rounds them (+0.5). DENIED while SYS_FAILURE_EN is 0; a unit or type this vehicle does not apply is
+        UNSUPPORTED, as PX4's failure injection answers it (flightcore.nav.failures has the table); an instance it
+        does not have is ACCEPTED and changes nothing, as PX4 does, and said so."""
+        if int(self.commander.settings.failure_injection) != 1:
+            return DENIED, "failure injection refused: it is disabled (SYS_FAILURE_EN 0)"
+        if not all(math.isfinite(v) and -1 < v < 256 for v in (p.p1, p.p2, p.p3)):
+            return DENIED, f"failure injection refused: unit {p.p1}, type {p.p2}, instance {p.p3} are not numbers"
+        unit, kind, instance = (int(v + 0.5) for v in (p.p1, p.p2, p.p3))
+        unit_name = failures.UNIT_NAMES.get(unit, f"unit {unit}")
+        type_name = failures.TYPE_NAMES.get(kind, f"type {kind}")
+        if kind not in failures.SUPPORTED.get(unit, ()):
+            return UNSUPPORTED, f"failure injection refused: {unit_name} {type_name} is not supported"
+        count = failures.MOTORS if unit == failures.MOTOR else 1
+        if instance > count:
+            self._announce(f"failure injection: no {unit_name} {instance} (the vehicle has {count}): nothing "
+                           f"changed", Severity.WARNING)
+            return ACCEPTED, ""
+        text = self.commander.failures.inject(unit, kind, instance)
+        self._announce(text, Severity.INFO if kind == failures.OK else Severity.WARNING)
+        return ACCEPTED, ""
+
+    def _announce(self, text: str, severity: Severity) -> None:
+        """Said as the commander's event: after the ACK, and in the core's log with the failsafes it leads to."""
+        self.commander.on_event(Event(text, severity))
 
     def request_message(self, p: CommandArgs) -> Result:
         return self._sent(NAMES_BY_ID.get(int(p.p1)) if math.isfinite(p.p1) else None, p)
