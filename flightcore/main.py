@@ -50,8 +50,8 @@ def add_parser(sub) -> None:
                    help="parameter file (default: $XDG_DATA_HOME/flightstack/instance-I/params.json)")
     c.add_argument("--no-mavlink", action="store_true", help="no MAVLink links (GCS 18570 + I, API 14580 + I)")
     c.add_argument("--log-dir", type=Path, default=None,
-                   help="where each run's logs go: the GCS link's .tlog and the 1 kHz tick's .corelog "
-                        "(default: $XDG_DATA_HOME/flightstack/instance-I/logs)")
+                   help="where each run's logs go: the GCS link's .tlog, the 1 kHz tick's .corelog and each flight's "
+                        "ULog in YYYY-MM-DD/HH_MM_SS.ulg (default: $XDG_DATA_HOME/flightstack/instance-I/logs)")
     c.add_argument("--tlog-max-mb", type=float, default=512.0, metavar="MB",
                    help="the .tlog stops growing at this size (MiB; what it no longer takes is counted and said once)")
     c.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU")
@@ -173,7 +173,7 @@ def _run(args) -> int:
         try:
             tlog = new_tlog_path(log_dir)
             face = MavlinkFace(args.instance, core, params, home, args.mavlink_host, tlog, args.mavlink_remote,
-                               tlog_max_bytes=int(args.tlog_max_mb * 1024 * 1024))
+                               tlog_max_bytes=int(args.tlog_max_mb * 1024 * 1024), log_dir=log_dir)
             gcs, api, onboard = mavlink_links(args.instance)
             print(f"core: MAVLink on udp {gcs.local} → {gcs.remote} (GCS), {api.local} → {api.remote} (API) and "
                   f"{onboard.local} → {onboard.remote} (onboard); GCS traffic logged to {tlog}", file=sys.stderr)
@@ -190,9 +190,16 @@ def _run(args) -> int:
             face.close()
         return _leave(session, fail("core", f"cannot write the tick log: {e}"))
     print(f"core: each tick logged to {flog.path}", file=sys.stderr)
+    from flightcore.io.ulog import FlightULog  # a .ulg per flight, as PX4's logger (SDLOG_MODE 0)
+
+    ulog = FlightULog(log_dir, commander, params, face.sysid if face is not None else sysid(args.instance), home,
+                      max_thrust_n=airframe.max_thrust_n, reversible=args.config == "paper")
+    if face is not None:
+        face.ulog = ulog
     link = SimLink(args.instance, args.sim_host)
     loop = CoreLoop(core, link, args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face, flog=flog,
                     label=f"sysid {sysid(args.instance)}")
+    loop.ulog = ulog
     telemetry = None
     if session is not None:
         telemetry = loop.telemetry = start_telemetry(args, session, loop, face, home)
@@ -214,6 +221,7 @@ def _run(args) -> int:
         _close("the parameter file", saver.close)  # the latest values on disk first: nothing may keep them from it
         _close("the simulator link", loop.link.close)
         _close("the tick log", flog.close)  # pending records and the END record: a log of a clean stop is whole
+        _close("the ULog", ulog.close)  # a flight still armed at the stop: its .ulg as far as it went
         if face is not None:
             _close("the MAVLink links", face.close)  # the .tlog with them
         _close("the last line", lambda: loop.say(f"stopped; {loop.stats.text()}; non-finite outputs {core.nonfinite}"))

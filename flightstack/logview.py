@@ -7,7 +7,10 @@ Two kinds of log, told apart by their first bytes:
   rotor commands;
 - a MAVLink `.tlog` (the GCS link's traffic, read with pymavlink): messages by type, duration (wall clock),
   modes seen, armed periods, STATUSTEXTs; the plot shows altitude and position from GLOBAL_POSITION_INT and
-  LOCAL_POSITION_NED.
+  LOCAL_POSITION_NED;
+- a ULog `.ulg` (the core's per-flight log in PX4's format, flightcore/io/ulog.py; or PX4's own), read with pyulog:
+  duration, info, topics with their rates, parameters (and those changed in flight), logged messages, maximum
+  altitude from vehicle_local_position; the plot shows altitude and, where logged, the controller's tracking error.
 
 Bad input (no such file, not a log, a header cut off) is one line on stderr and exit code 2. A log cut off
 after its header is summarised from its whole records, says it was truncated, and exits 0.
@@ -35,9 +38,9 @@ class BadLog(Exception):
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("log", help="summarise a run's log (.corelog of the 1 kHz tick, or a .tlog) and plot it",
-                       description="Summarise a flight log: the core's .corelog or a MAVLink .tlog.")
-    p.add_argument("file", type=Path, metavar="FILE", help="a .corelog or .tlog")
+    p = sub.add_parser("log", help="summarise a run's log (.corelog of the 1 kHz tick, a .tlog, a .ulg) and plot it",
+                       description="Summarise a flight log: the core's .corelog, a MAVLink .tlog or a ULog .ulg.")
+    p.add_argument("file", type=Path, metavar="FILE", help="a .corelog, .tlog or .ulg")
     p.add_argument("--plot", type=Path, default=None, metavar="OUT.png", help="also draw the log to this image")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
     p.set_defaults(handler=run)
@@ -56,6 +59,11 @@ def run(args) -> int:
             text = core_text(summary)
             plot = plot_core
             data = log
+        elif is_ulog(path):
+            data = read_ulog(path)
+            summary = ulog_summary(data)
+            text = ulog_text(summary)
+            plot = plot_ulog
         else:
             data = read_tlog(path)
             summary = tlog_summary(data)
@@ -430,3 +438,86 @@ def plot_tlog(data: dict, out: Path) -> None:
         fig.savefig(out, dpi=90)
     finally:
         plt.close(fig)
+
+
+# --- a ULog ----------------------------------------------------------------------------------------------
+
+ULOG_MAGIC = b"ULog\x01\x12\x35"
+
+
+def is_ulog(path: Path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            return f.read(len(ULOG_MAGIC)) == ULOG_MAGIC
+    except OSError:
+        return False
+
+
+def read_ulog(path: Path):
+    from pyulog import ULog
+
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):  # pyulog prints its own notes
+            return ULog(str(path))
+    except Exception as e:  # pyulog raises its own ULogException, or struct/Index errors on a damaged file
+        raise BadLog(f"{path}: not a readable ULog ({type(e).__name__}: {e})") from None
+
+
+def ulog_summary(log) -> dict:
+    start, end = log.start_timestamp, log.last_timestamp
+    duration = max(end - start, 0) * 1e-6
+    topics = {}
+    for d in sorted(log.data_list, key=lambda d: (d.name, d.multi_id)):
+        n = len(d.data["timestamp"])
+        span = (int(d.data["timestamp"][-1]) - int(d.data["timestamp"][0])) * 1e-6 if n > 1 else 0.0
+        topics[d.name if d.multi_id == 0 else f"{d.name}[{d.multi_id}]"] = {
+            "samples": n, "rate_hz": round((n - 1) / span, 1) if span > 0 else None}
+    out = {"kind": "ULog", "duration_s": duration, "start_s": start * 1e-6, "info": dict(log.msg_info_dict),
+           "topics": topics, "parameters": len(log.initial_parameters),
+           "parameters_changed": [(t * 1e-6, name, value) for t, name, value in log.changed_parameters],
+           "messages": [(m.timestamp * 1e-6, m.log_level_str(), m.message) for m in log.logged_messages],
+           "dropouts": len(log.dropouts)}
+    pos = next((d.data for d in log.data_list if d.name == "vehicle_local_position"), None)
+    if pos is not None and len(pos["z"]):
+        out["max_altitude_m"] = _finite(-np.nanmin(pos["z"]))
+    return out
+
+
+def ulog_text(s: dict) -> str:
+    info = s["info"]
+    lines = [f"ULog: {info.get('sys_name', '?')} {info.get('ver_sw', '')}".rstrip()
+             + f", {s['duration_s']:.2f} s from t = {s['start_s']:.3f} s, {s['dropouts']} dropouts",
+             f"parameters {s['parameters']}, changed in flight {len(s['parameters_changed'])}"]
+    if "max_altitude_m" in s:
+        lines.append(f"maximum altitude {_f(s['max_altitude_m'], '.2f', ' m')}")
+    lines.append("topics:")
+    for name, t in s["topics"].items():
+        rate = f"{t['rate_hz']:.1f} Hz" if t["rate_hz"] else "—"
+        lines.append(f"  {name:32s} {t['samples']:8d} samples  {rate}")
+    if s["messages"]:
+        lines.append("messages:")
+        lines += [f"  {t:9.3f} s  {level:8s} {text}" for t, level, text in s["messages"][:40]]
+        if len(s["messages"]) > 40:
+            lines.append(f"  … {len(s['messages']) - 40} more")
+    return "\n".join(lines)
+
+
+def plot_ulog(log, out: Path) -> None:
+    plt = _pyplot()
+    data = {d.name: d.data for d in log.data_list if d.multi_id == 0}
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    pos = data.get("vehicle_local_position")
+    if pos is not None:
+        axes[0].plot(pos["timestamp"] * 1e-6, -pos["z"], label="altitude (−z NED)")
+    axes[0].set_ylabel("m")
+    axes[0].legend(loc="best")
+    ctl = data.get("flightstack_controller")
+    if ctl is not None:
+        for axis in ("x", "y", "z"):
+            axes[1].plot(ctl["timestamp"] * 1e-6, ctl[f"err_{axis}_m"], label=f"error {axis} (NWU)")
+        axes[1].legend(loc="best")
+    axes[1].set_ylabel("m")
+    axes[1].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)

@@ -33,10 +33,11 @@ STATUS_PERIOD_S = 5.0  # wall-clock seconds between status lines (printed betwee
 class CoreLoop:
     def __init__(self, core: FlightCore, link: SimLink, exit_on_sim_loss: bool = False, out=None,
                  busy_poll: bool = False, status_period_s: float | None = STATUS_PERIOD_S, face=None,
-                 telemetry=None, flog=None, label: str = ""):
+                 telemetry=None, flog=None, label: str = "", ulog=None):
         """`label` names the vehicle in the status lines (a fleet's lines interleave)."""
         self.core, self.link = core, link
         self.flog = flog  # flightcore.io.flightlog.FlightLog: a record after every tick, or None
+        self.ulog = ulog  # flightcore.io.ulog.FlightULog: the flight's .ulg (armed only), or None
         self.exit_on_sim_loss = exit_on_sim_loss
         self.busy_poll = busy_poll
         self.face = face
@@ -108,6 +109,7 @@ class CoreLoop:
 
     def _serve(self) -> None:
         link, core, stats, flog, face, budget = self.link, self.core, self.stats, self.flog, self.face, self.budget
+        ulog = self.ulog
         perf = time.perf_counter_ns
         while self.running:
             for t_us, measured in link.states(0.5, self.busy_poll):
@@ -125,6 +127,8 @@ class CoreLoop:
                 self._answered_t, self._answer = t_us, rec
                 if flog is not None:  # after the answer is out: ≈ 1.5 µs
                     flog.record(rec)
+                if ulog is not None:  # returns at once while disarmed
+                    ulog.record(rec)
                 if self.telemetry is not None:  # the record handed to a queue; its thread does the rest
                     self.telemetry.tick(rec, core)
                 # The link work, on this thread: timed with the tick (the next state is read only after it) and

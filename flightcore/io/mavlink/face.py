@@ -33,6 +33,7 @@ from flightcore.io.loop import FACE_DIVISOR
 from flightcore.io.mavlink import ftp
 from flightcore.io.mavlink.commands import Commands
 from flightcore.io.mavlink.link import Link, UdpLink
+from flightcore.io.mavlink.logs import LogDownload
 from flightcore.io.mavlink.manual import PilotInputs
 from flightcore.io.mavlink.missions import Missions
 from flightcore.io.mavlink.parameters import Parameters
@@ -61,12 +62,14 @@ MISSION_KINDS = ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_R
 class MavlinkFace:
     def __init__(self, instance: int, core, params: ParamStore, home: Home, host: str = "127.0.0.1",
                  tlog_path=None, remote: str = "127.0.0.1", links: list[Link] | None = None,
-                 clock: Callable[[], float] = time.monotonic, signing_key=None, tlog_max_bytes: int = MAX_BYTES):
+                 clock: Callable[[], float] = time.monotonic, signing_key=None, tlog_max_bytes: int = MAX_BYTES,
+                 log_dir=None):
         """`host`: the address the links bind to; `remote`: where they always send (and to whoever speaks);
         `tlog_path`: where the GCS link's traffic is logged (.tlog, at most `tlog_max_bytes`), or None for no log;
         `links`: links of one's own instead of PX4's three UDP ones; `clock`: the mission protocol's and the peer
         tables' (tests); `signing_key`: the key file (default flightproto.signing.key_path(instance)).
-        A key file that cannot be used raises flightproto.signing.SigningKeyError, an OSError."""
+        A key file that cannot be used raises flightproto.signing.SigningKeyError, an OSError.
+        `log_dir`: the vehicle's log directory, whose .ulg files LOG_REQUEST_LIST lists (logs.py); None: none."""
         self.sysid = sysid(instance)
         self.core, self.commander, self.params, self.origin = core, core.commander, params, home
         self.signing = Signing(key_path(instance) if signing_key is None else signing_key, self._sign_cfg)
@@ -93,6 +96,7 @@ class MavlinkFace:
         self._home_said = (0.0, 0.0, 0.0)
         self.telemetry_errors = 0  # messages that could not be built or packed
         self.on_text = None  # on_text(t_us, text, severity): every STATUSTEXT, also for the telemetry
+        self.ulog = None  # flightcore.io.ulog.FlightULog: every STATUSTEXT logged ('L'), the log being written kept
         c = self.commander
         self.streams = Streams(self.sysid, c, home, core.airframe.max_thrust_n)
         self.router = r = Router(self.sysid, self.statustext)
@@ -119,8 +123,11 @@ class MavlinkFace:
         r.add(MISSION_KINDS, self.missions.handle)
         r.add("FILE_TRANSFER_PROTOCOL", ftp.refuse, Target.SYSTEM)
         r.add("SETUP_SIGNING", self._setup_signing)
+        self.logs = LogDownload(log_dir, self.statustext, self._ulog_writing)
+        r.add(("LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE"), self.logs.handle)
 
     def close(self) -> None:
+        self.logs.close()
         for link in self.links:
             link.close()
 
@@ -144,6 +151,8 @@ class MavlinkFace:
                 self.router.dispatch(link, msg)
         self.parameters.service()
         self.missions.service()
+        if self.logs.busy:  # LOG_ENTRY / LOG_DATA within this service's budget
+            self.logs.service(deadline_ns)
         self._say_tlog_full()
         if self.commander.home != self._home_said:  # a new home is told at once, as PX4 does
             self._home_said = self.commander.home
@@ -155,7 +164,7 @@ class MavlinkFace:
     def busy(self) -> bool:
         """A mission transfer is going on (serve the links at every tick, so each round trip is one tick), or a
         stream is asked for faster than the loop's FACE_DIVISOR ticks (it is then served at every tick)."""
-        return self.missions.busy or 0 < self.streams.fastest_us < FACE_PERIOD_US
+        return self.missions.busy or self.logs.busy or 0 < self.streams.fastest_us < FACE_PERIOD_US
 
     def send_all(self, msg) -> None:
         for link in self.links:
@@ -192,6 +201,8 @@ class MavlinkFace:
     def _text(self, text: str, severity: int) -> None:
         if self.on_text is not None:
             self.on_text(self._t_us, text, int(severity))
+        if self.ulog is not None:
+            self.ulog.text(self._t_us, text, int(severity))
         pieces = statustext.chunks(text)
         ident = 0
         if len(pieces) > 1:
@@ -212,6 +223,10 @@ class MavlinkFace:
     def _setup_signing(self, link, msg) -> None:
         accepted, text = self.signing.setup(link, msg, self.commander.armed)
         self.statustext(text, Severity.WARNING if not accepted or "still obeyed" in text else Severity.NOTICE)
+
+    def _ulog_writing(self):
+        """The .ulg being written now (LOG_ERASE keeps it), or None."""
+        return self.ulog.file.path if self.ulog is not None and self.ulog.file is not None else None
 
     def _sign_cfg(self) -> int:
         """MAV_SIGN_CFG (docs/mavlink.md, "Signing"), or its default where the store does not declare it."""
