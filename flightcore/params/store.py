@@ -35,6 +35,7 @@ from flightcore.control.controllers.gains import (
     SuperTwistingGains,
 )
 from flightcore.control.controllers.presets import GAIN_SETS
+from flightproto.sim_settings import SETTINGS as SIM_SETTINGS
 
 PARAM_ID_LEN = 16
 _AXES = ("Z", "ROLL", "PITCH", "YAW")  # the (z, φ, θ, ψ) channels of the sliding-mode gains
@@ -219,6 +220,10 @@ def _declare(g: GainSet) -> tuple[ParamDef, ...]:
         _int("COM_TAKEOVER_ACT", 0, 0, 1, "a core that starts with the vehicle flying takes it over, then: "
              "0 holds, 1 lands"),
     ]
+    # The simulator's live settings (wind: ArduPilot's SIM_WIND_*; the paper's disturbance profiles), declared from
+    # their one table, flightproto/sim_settings.py; flightcore.io.simsettings sends them over the simulator link.
+    defs += [_int(s.name, s.default, s.min, s.max, s.description, s.unit) if s.integer
+             else _real(s.name, s.default, s.min, s.max, s.unit, s.description) for s in SIM_SETTINGS]
     defs += _IDENTITY
     return tuple(defs)
 
@@ -258,6 +263,7 @@ class ParamStore:
         self.load_warnings: list[str] = []
         self.version = 0  # accepted sets since start: a saver writes when it has not written this one
         self.on_change: Callable[[], None] | None = None  # told after every accepted set
+        self.watchers: list[Callable[[str], None]] = []  # told the name after every accepted set (the saver's aside)
         self.removed_temps: list[Path] = []  # what a killed save had left, removed at opening
         if self.path is not None:
             self._remove_stale_temps()
@@ -303,6 +309,8 @@ class ParamStore:
         self.version += 1
         if self.on_change is not None:
             self.on_change()
+        for watch in self.watchers:
+            watch(name)
         return SetResult(True, v)
 
     @property
