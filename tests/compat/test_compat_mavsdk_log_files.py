@@ -1,0 +1,79 @@
+"""MAVSDK-Python's own log_files plugin against a real vehicle (`flightstack up`, started as
+tests/compat/test_compat_mavsdk.py starts it), in one flight: arm and disarm make the core write one .ulg
+(PX4's logger, SDLOG_MODE 0); `log_files.get_entries` lists it over LOG_REQUEST_LIST / LOG_ENTRY and
+`log_files.download_log_file` fetches it over LOG_REQUEST_DATA / LOG_DATA (MAVSDK asks chunk by chunk and fills
+gaps), byte for byte the file the core wrote; `log_files.erase_all_log_files` (LOG_ERASE) then removes it."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
+from test_compat_mavsdk import SCRIPT
+
+SCENARIO = r'''
+async def log_files(drone, instance):
+    await drone.action.arm()
+    await first(drone.telemetry.armed(), bool, 5, "armed")
+    await asyncio.sleep(0.5)  # 2.5 s of simulated time armed on the ground
+    await drone.action.disarm()
+    await first(drone.telemetry.armed(), lambda a: not a, 5, "disarmed")
+    entries = await drone.log_files.get_entries()
+    out("entries", entries=[{"id": e.id, "date": e.date, "size": e.size_bytes} for e in entries])
+    path = os.path.join(os.environ["LOG_DOWNLOAD_DIR"], "downloaded.ulg")
+    last = None
+    async for progress in drone.log_files.download_log_file(entries[-1], path):
+        last = progress.progress
+    import glob
+    written = sorted(glob.glob(os.path.join(os.environ["VEHICLE_LOG_DIR"], "**", "*.ulg"), recursive=True))
+    same = [open(w, "rb").read() == open(path, "rb").read() for w in written]
+    out("downloaded", path=path, progress=last, written=len(written), same=same)
+    await drone.log_files.erase_all_log_files()
+    out("erased")
+
+
+'''
+
+
+def run(tmp_path, instance: int, vehicle, timeout: float) -> dict:
+    """The scenario in a subprocess of its own session (mavsdk-grpc can hang at exit): each step it reached."""
+    script = tmp_path / "mavsdk_log_files.py"
+    script.write_text(SCRIPT.replace("async def main(", SCENARIO + "async def main(", 1))
+    env = {**os.environ, "LOG_DOWNLOAD_DIR": str(tmp_path), "VEHICLE_LOG_DIR": str(tmp_path / "logs")}
+    p = subprocess.Popen([sys.executable, str(script), "log_files", str(instance)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True, env=env)
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        out, err = p.communicate()
+    finally:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    steps = {}
+    for line in out.splitlines():
+        try:
+            record = json.loads(line)
+        except ValueError:
+            continue
+        steps[record.pop("step")] = record
+    report = f"steps:\n{out}\n--- stderr (tail):\n{err[-3000:]}\n--- vehicle:\n{vehicle.text()[-4000:]}"
+    assert "error" not in steps and "done" in steps, report
+    return steps | {"_report": report}
+
+
+def test_mavsdk_log_files_lists_downloads_and_erases_the_flights_ulog(spawn, tmp_path):
+    inst, vehicle = start_vehicle(spawn, tmp_path, CLIENT_PACED_SPEED)
+    s = run(tmp_path, inst, vehicle, timeout=40)
+    report = s["_report"]
+    entries = s["entries"]["entries"]
+    assert len(entries) == 1 and entries[0]["id"] == 0, report  # PX4 numbers its logs from 0
+    assert s["erased"] and not list((tmp_path / "logs").rglob("*.ulg")), report  # LOG_ERASE: gone from disk
+    got = open(s["downloaded"]["path"], "rb").read()
+    assert len(got) == entries[0]["size"] > 1000 and got[:7] == b"ULog\x01\x12\x35", report
+    d = s["downloaded"]
+    assert d["progress"] > 0.9 and d["written"] == 1 and d["same"] == [True], report  # byte for byte the .ulg
