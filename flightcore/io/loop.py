@@ -42,7 +42,7 @@ class CoreLoop:
         self.busy_poll = busy_poll
         self.face = face
         if face is not None:  # the IMU/baro streams read the simulator's latest HIL_SENSOR, decoded only then
-            face.streams.sensor = lambda: getattr(link, "sensor", None)
+            face.streams.sensor = lambda: core.failures.sensor(getattr(link, "sensor", None))  # as failed
         self.label = f"{label}  " if label else ""
         self.telemetry = telemetry
         self.status_period_s = status_period_s

@@ -16,15 +16,18 @@ What each failure does to the core (docs/mavlink.md, "Failure injection"):
   EKF2_NOAID_TOUT, 5 s) — the core still flies on the simulator's state then — and after that its horizontal
   position and velocity are lost: held at their last values, and `position_lost` is true (the commander's
   "position lost" failsafe: PX4's mode fallback, failsafe.cpp checkModeFallback → Descend).
-- accel, mag, baro off / stuck: accepted and announced; the core's estimate (ODOMETRY) carries no accelerometer,
+- accel, mag, baro off / stuck: the IMU and baro streams relay the values the sensor had when it failed
+  (`Failures.sensor`, on the HIL_SENSOR the core keeps); the core's estimate (ODOMETRY) carries no accelerometer,
   magnetometer or barometer term, and PX4's EKF2 flies on without one of them (GPS height, GPS yaw), so the flight
-  goes on unchanged.
+  goes on unchanged. The gyro's HIL_SENSOR fields are held too.
 - battery off: the pack reads empty (0 %): the battery failsafe (BAT_CRIT_THR) lands.
 - motor N off (N as PX4 counts, 1…4 = HIL_ACTUATOR_CONTROLS channel N; 0 = all): its command is 0.
 FAILURE_TYPE_OK clears a unit (every type of it).
 """
 
 from __future__ import annotations
+
+import copy
 
 from flightmath.state import MeasuredState
 
@@ -45,6 +48,10 @@ SUPPORTED: dict[int, frozenset[int]] = {
     BATTERY: frozenset({OK, OFF}), MOTOR: frozenset({OK, OFF}),
 }
 MOTORS = 4
+# HIL_SENSOR's fields of each sensor unit: what the IMU and baro streams (SCALED_IMU, HIGHRES_IMU, SCALED_PRESSURE,
+# VIBRATION, ALTITUDE) relay of the simulator's sensors.
+SENSOR_FIELDS = {GYRO: ("xgyro", "ygyro", "zgyro"), ACCEL: ("xacc", "yacc", "zacc"), MAG: ("xmag", "ymag", "zmag"),
+                 BARO: ("abs_pressure", "pressure_alt")}
 DEAD_RECKONING_S = 5.0  # PX4's EKF2_NOAID_TOUT default: inertial dead reckoning without aiding, then lost
 
 
@@ -60,6 +67,7 @@ class Failures:
         self._gps_since_s: float | None = None  # simulated time the GPS failed at
         self._held: MeasuredState | None = None  # the last good state (what a lost quantity stays at)
         self._rates_held: tuple | None = None
+        self._samples_held: dict[int, tuple] = {}  # sensor unit → its HIL_SENSOR fields when it failed
 
     def inject(self, unit: int, kind: int, instance: int) -> str:
         """Apply one supported (unit, type, instance) → what to announce (PX4's "CMD_INJECT_FAILURE, …")."""
@@ -82,6 +90,7 @@ class Failures:
                 self.position_lost = False
         if unit == GYRO:
             self._rates_held = None
+        self._samples_held.pop(unit, None)
         self.battery_off = self.injected.get(BATTERY) == OFF
         self.active = bool(self.injected or self.motors_off)
         return f"CMD_INJECT_FAILURE, {which} {TYPE_NAMES[kind]}"
@@ -104,6 +113,20 @@ class Failures:
             p, q, r = self._rates_held
             m = m._replace(p_radps=p, q_radps=q, r_radps=r)
         return m
+
+    def sensor(self, msg):
+        """The simulator's latest HIL_SENSOR → as the failed sensors give it to the streams: a sensor off sends no
+        new sample and a stuck one repeats its last, so either shows the values it had when it failed."""
+        if msg is None or not any(u in SENSOR_FIELDS for u in self.injected):
+            return msg
+        out = copy.copy(msg)
+        for unit in self.injected:
+            names = SENSOR_FIELDS.get(unit)
+            if names is not None:
+                held = self._samples_held.setdefault(unit, tuple(getattr(msg, n) for n in names))
+                for name, value in zip(names, held):
+                    setattr(out, name, value)
+        return out
 
     def rotor_commands(self, commands: tuple) -> tuple:
         """The commands for the wire: a stopped motor's is 0."""
