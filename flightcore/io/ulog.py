@@ -24,6 +24,8 @@ import os
 import struct
 import sys
 import time
+from math import remainder
+from math import tau as TAU
 from pathlib import Path
 
 from flightmath.frames import euler_nwu_to_ned, euler_to_quat, wrap_pi
@@ -34,8 +36,12 @@ HEADER = b"ULog\x01\x12\x35"
 VERSION = 1
 CHUNK_BYTES = 64 * 1024
 MAX_MSG = 1024  # no single message is longer: flush before the buffer has less than this left
-SLOW_TICKS = 10  # PX4's topics at 100 Hz of simulated time (the controller's own at every tick)
-STATUS_TICKS = 200  # vehicle_status, failsafe_flags, battery_status, manual_control_setpoint at 5 Hz
+# PX4's default logging profile (src/modules/logger/logged_topics.cpp, its intervals in ms), here in ticks of 1 ms:
+# vehicle_angular_velocity 20, vehicle_attitude and vehicle_attitude_setpoint 50, vehicle_local_position and
+# actuator_motors 100, battery_status and manual_control_setpoint 200; vehicle_status ("2 Hz or on change") and
+# failsafe_flags at 500 and at a change of mode. The controller's own at every tick.
+RATES_GCD_TICKS = 10
+ANGULAR_VELOCITY_TICKS, ATTITUDE_TICKS, POSITION_TICKS, BATTERY_TICKS, STATUS_TICKS = 20, 50, 100, 200, 500
 
 # PX4's vehicle_status.nav_state (msg/VehicleStatus.msg) for each mode.
 NAV_STATE = {Mode.POSCTL: 2, Mode.AUTO_TAKEOFF: 17, Mode.AUTO_LOITER: 4, Mode.AUTO_MISSION: 3, Mode.AUTO_RTL: 5,
@@ -242,9 +248,8 @@ class FlightULog:
             f = self._open(rec.t_us)
             if f is None:
                 return
-        elif not rec.armed:
-            self._slow(f, rec)
-            self._status(f, rec)
+        elif not rec.armed:  # the last of every topic, then the file ends
+            self._slow(f, rec, 0)
             self.close()
             return
         t = rec.t_us
@@ -252,15 +257,15 @@ class FlightULog:
         m, w, sg = rec.measured, rec.wrench, rec.sigma or _NAN4
         if r is not None:
             ref = (r.x_m, r.y_m, r.z_m, r.yaw_rad)
-            err = (m.x_m - r.x_m, m.y_m - r.y_m, m.z_m - r.z_m, wrap_pi(m.yaw_rad - r.yaw_rad))
+            err = (m.x_m - r.x_m, m.y_m - r.y_m, m.z_m - r.z_m, remainder(m.yaw_rad - r.yaw_rad, TAU))
         else:
             ref = err = _NAN4
         f.pack(CONTROLLER, t, *sg, *w, *err, *ref, rec.saturated, rec.nonfinite)
-        self._n += 1
-        if self._n % SLOW_TICKS == 0:
-            self._slow(f, rec)
-            if self._n % STATUS_TICKS == 0 or rec.mode is not self._last_mode:
-                self._status(f, rec)
+        n = self._n = self._n + 1
+        if n % RATES_GCD_TICKS == 0:
+            self._slow(f, rec, n)
+        if rec.mode is not self._last_mode:
+            self._status(f, rec)
 
     def text(self, t_us: int, text: str, severity: int) -> None:
         if self.file is not None:
@@ -293,20 +298,28 @@ class FlightULog:
         by_name = self.params.by_name
         return [(n, v, by_name[n].type == 6) for n, v in values.items()]
 
-    def _slow(self, f: ULogFile, rec) -> None:
+    def _slow(self, f: ULogFile, rec, n: int) -> None:
+        """PX4's topics due at the n-th tick of the flight (n = 0: every one)."""
         t, m = rec.t_us, rec.measured
-        f.pack(LOCAL_POSITION, t, t, True, True, True, True, m.x_m, -m.y_m, -m.z_m, m.vx_nwu_mps, -m.vy_nwu_mps,
-               -m.vz_nwu_mps, wrap_pi(-m.yaw_rad), self.origin is not None, self.origin is not None,
-               *(self._origin()))
-        roll, pitch, yaw = euler_nwu_to_ned(m.roll_rad, m.pitch_rad, m.yaw_rad)
-        f.pack(ATTITUDE, t, t, *euler_to_quat(roll, pitch, yaw))
-        f.pack(ANGULAR_VELOCITY, t, t, m.p_radps, -m.q_radps, -m.r_radps)
-        sp = rec.attitude_sp
-        if sp is not None:
-            sr, spp, sy = euler_nwu_to_ned(*sp)
-            share = rec.wrench.thrust_n / self.max_thrust_n
-            f.pack(ATTITUDE_SETPOINT, t, sr, spp, sy, *euler_to_quat(sr, spp, sy), 0.0, 0.0, -share)
-        f.pack(ACTUATOR_MOTORS, t, t, self.reversible, *rec.commands, *_NAN8)
+        if n % ANGULAR_VELOCITY_TICKS == 0:
+            f.pack(ANGULAR_VELOCITY, t, t, m.p_radps, -m.q_radps, -m.r_radps)
+        if n % ATTITUDE_TICKS == 0:
+            roll, pitch, yaw = euler_nwu_to_ned(m.roll_rad, m.pitch_rad, m.yaw_rad)
+            f.pack(ATTITUDE, t, t, *euler_to_quat(roll, pitch, yaw))
+            sp = rec.attitude_sp
+            if sp is not None:
+                sr, spp, sy = euler_nwu_to_ned(*sp)
+                share = rec.wrench.thrust_n / self.max_thrust_n
+                f.pack(ATTITUDE_SETPOINT, t, sr, spp, sy, *euler_to_quat(sr, spp, sy), 0.0, 0.0, -share)
+        if n % POSITION_TICKS == 0:
+            f.pack(LOCAL_POSITION, t, t, True, True, True, True, m.x_m, -m.y_m, -m.z_m, m.vx_nwu_mps,
+                   -m.vy_nwu_mps, -m.vz_nwu_mps, wrap_pi(-m.yaw_rad), self.origin is not None,
+                   self.origin is not None, *(self._origin()))
+            f.pack(ACTUATOR_MOTORS, t, t, self.reversible, *rec.commands, *_NAN8)
+        if n % BATTERY_TICKS == 0:
+            self._battery(f, rec)
+        if n % STATUS_TICKS == 0:
+            self._status(f, rec)
 
     def _origin(self) -> tuple:
         o = self.origin
@@ -314,21 +327,25 @@ class FlightULog:
             return (NAN, NAN, NAN)
         return (o.lat_deg, o.lon_deg, o.alt_m)
 
+    def _battery(self, f: ULogFile, rec) -> None:
+        t, c = rec.t_us, self.commander
+        fs, b = c.failsafes, c.battery
+        warning = 2 if "battery critical" in fs else 1 if "battery low" in fs else 0
+        f.pack(BATTERY, t, True, b.voltage_v, b.current_a, (1.0 - b.remaining) * b.capacity_mah, b.remaining,
+               b.cells, int(b.capacity_mah), 1, warning)
+        s = c.sticks
+        if s is not None:  # PX4 publishes it only while there is manual input
+            f.pack(MANUAL_CONTROL, t, t, True, 2, s.roll, s.pitch, s.yaw, s.throttle)
+
     def _status(self, f: ULogFile, rec) -> None:
         t, c = rec.t_us, self.commander
         self._last_mode = rec.mode
         fs = c.failsafes
-        b = c.battery
         warning = 2 if "battery critical" in fs else 1 if "battery low" in fs else 0
-        f.pack(BATTERY, t, True, b.voltage_v, b.current_a, (1.0 - b.remaining) * b.capacity_mah, b.remaining,
-               b.cells, int(b.capacity_mah), 1, warning)
         f.pack(VEHICLE_STATUS, t, self._armed_us if rec.armed else 0, 2 if rec.armed else 1,
                NAV_STATE.get(rec.mode, 4), bool(fs), "data link lost" in fs, 1, 2, self.sysid, 1)
         f.pack(FAILSAFE_FLAGS, t, "offboard lost" in fs, "manual control lost" in fs, "data link lost" in fs,
                warning, "geofence" in fs)
-        s = c.sticks
-        if s is not None:  # PX4 publishes it only while there is manual input
-            f.pack(MANUAL_CONTROL, t, t, True, 2, s.roll, s.pitch, s.yaw, s.throttle)
         p = self.params
         if p is not None and p.version != self._param_version:  # a parameter set in flight: 'P' again, as PX4
             self._param_version, values = p.snapshot()
@@ -336,3 +353,52 @@ class FlightULog:
                 if self._params_logged.get(name) != value:
                     f.param(name, value, p.by_name[name].type == 6)
             self._params_logged = dict(values)
+
+
+def _bench(n: int = 200_000, repeats: int = 7) -> None:
+    """µs a tick that `record` costs after a real FlightCore tick (NTSMC, armed, taking off; PX4's topics at
+    their rates and the chunk writes included), against the tick itself; best of `repeats` (the machine is shared)."""
+    import tempfile
+
+    from flightcore.control.controllers.presets import GAIN_SETS
+    from flightcore.nav.commander import Arm, Commander, Takeoff
+    from flightcore.params.store import ParamStore
+    from flightcore.tick import FlightCore
+    from flightmath.airframe import Airframe
+    from flightmath.geo import DEFAULT_HOME
+    from flightmath.state import MeasuredState
+
+    m = MeasuredState(0.01, -0.02, 0.5, 0.0, 0.0, 0.1, 0.01, -0.01, 0.0, 0.0, 0.0, 0.0)
+
+    def core():
+        return FlightCore("ntsmc", GAIN_SETS["realistic"], Airframe(),
+                          Commander(start_requests=(Arm(), Takeoff(2.0))), thrust_reversible=False)
+
+    def records() -> float:
+        c = core()
+        with tempfile.TemporaryDirectory() as d:
+            log = FlightULog(Path(d), c.commander, ParamStore(None), 1, DEFAULT_HOME)
+            tick = c.tick(1000, m)
+            rec = log.record
+            t0 = time.perf_counter()
+            for _ in range(n):
+                rec(tick)
+            dt = (time.perf_counter() - t0) / n * 1e6
+            log.close()
+            return dt
+
+    def ticks() -> float:
+        c = core()
+        t0 = time.perf_counter()
+        for i in range(n // 10):
+            c.tick(1000 * (i + 1), m)
+        return (time.perf_counter() - t0) / (n // 10) * 1e6
+
+    rec = min(records() for _ in range(repeats))
+    tick = min(ticks() for _ in range(repeats))
+    print(f"ULog record {rec:.2f} µs a tick (every topic, chunk writes included) against the tick's own "
+          f"{tick:.1f} µs (+{100 * rec / tick:.1f} %); {n} calls, best of {repeats}")
+
+
+if __name__ == "__main__":
+    _bench()
