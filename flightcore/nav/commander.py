@@ -71,6 +71,7 @@ class Conditions:
     mission_invalid: str = ""  # why the stored mission may not be flown: PX4's feasibility check failing on it
     offboard_ok: bool = False
     manual_ok: bool = False  # MANUAL_CONTROL heard within COM_RC_LOSS_T (ALTCTL and STABILIZED need it, as PX4)
+    throttle: float = 0.0  # the last MANUAL_CONTROL's throttle stick [-1, 1] (arming checks it while manual_ok)
 
 
 # --- requests -----------------------------------------------------------------------------------------
@@ -149,6 +150,11 @@ def _arm(s: Status, r: Arm, c: Conditions) -> Decision:
         return Decision(s, False, "arming refused: not landed")
     if not r.force and c.prearm_errors:
         return Decision(s, False, "arming refused: pre-arm check failed: " + "; ".join(c.prearm_errors))
+    if not r.force and c.manual_ok and s.mode in STICK_MODES:  # PX4's Commander::arm (throttle > 0.2, < -0.8)
+        if s.mode is Mode.STABILIZED and c.throttle >= -0.8:
+            return Decision(s, False, "Arming denied: high throttle")
+        if s.mode is not Mode.STABILIZED and c.throttle > 0.2:
+            return Decision(s, False, "Arming denied: throttle above center")
     mode = Mode.AUTO_LOITER if s.mode in (Mode.AUTO_LAND, Mode.AUTO_RTL, Mode.AUTO_TAKEOFF) else s.mode
     action = "mission" if mode is Mode.AUTO_MISSION else "hold"
     return Decision(replace(s, armed=True, mode=mode), True, "armed", action)
@@ -309,6 +315,7 @@ class Commander:
         self._t = 0.0
         self._state: MeasuredState | None = None
         self._still_since: float | None = None
+        self._fence_checked_s, self._outside_fence = -math.inf, False  # the last geofence test (5 Hz) and its answer
         self._landed_at: float | None = None
         self._pending: list = list(self.start_requests)
         self.sticks: Sticks | None = None  # the latest MANUAL_CONTROL (flightcore.nav.sticks); None: none heard
@@ -371,8 +378,8 @@ class Commander:
         """A MANUAL_CONTROL (checked by flightcore.io.mavlink.manual) heard at simulated time t_s: POSCTL flies it
         from the next update; its silence is the manual control loss failsafe's."""
         self.sticks, self._sticks_heard_s = sticks, t_s
-        if not self.conditions.manual_ok:
-            self.conditions = replace(self.conditions, manual_ok=True)
+        if not self.conditions.manual_ok or self.conditions.throttle != sticks.throttle:
+            self.conditions = replace(self.conditions, manual_ok=True, throttle=sticks.throttle)
 
     def _manual_silent_s(self) -> float | None:
         return None if self._sticks_heard_s is None else self._t - self._sticks_heard_s
@@ -442,8 +449,13 @@ class Commander:
         """The failsafe table (flightcore.nav.failsafes) on what the vehicle knows now; its outcomes applied."""
         st, b = self.status, self.battery
         hx, hy, hz = self.home
-        outside = bool(self.fence or self.settings.fence_predict) and geofence.breached(
-            self.fence, (s.x_m, s.y_m, s.z_m), (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps), self.home, self.settings)
+        outside = False
+        if self.fence or self.settings.fence_predict:  # at PX4's navigator rate (5 Hz), not every tick: a
+            if not t - self._fence_checked_s < geofence.CHECK_INTERVAL_S:  # 256-vertex fence costs ~40 us a test
+                self._fence_checked_s, self._outside_fence = t, geofence.breached(
+                    self.fence, (s.x_m, s.y_m, s.z_m), (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps), self.home,
+                    self.settings)
+            outside = self._outside_fence
         facts = failsafes.Facts(
             flying=st.armed and not st.landed, offboard_mode=st.mode is Mode.OFFBOARD,
             battery_remaining=0.0 if self.failures.battery_off else b.remaining,
