@@ -316,6 +316,7 @@ class Commander:
         self._state: MeasuredState | None = None
         self._still_since: float | None = None
         self._fence_checked_s, self._outside_fence = -math.inf, False  # the last geofence test (5 Hz) and its answer
+        self._fence_checked = None  # the fence it tested: a new one is tested at once
         self._landed_at: float | None = None
         self._pending: list = list(self.start_requests)
         self.sticks: Sticks | None = None  # the latest MANUAL_CONTROL (flightcore.nav.sticks); None: none heard
@@ -450,9 +451,10 @@ class Commander:
         st, b = self.status, self.battery
         hx, hy, hz = self.home
         outside = False
-        if self.fence or self.settings.fence_predict:  # at PX4's navigator rate (5 Hz), not every tick: a
-            if not t - self._fence_checked_s < geofence.CHECK_INTERVAL_S:  # 256-vertex fence costs ~40 us a test
-                self._fence_checked_s, self._outside_fence = t, geofence.breached(
+        if self.fence or self.settings.fence_predict:  # tested at PX4's navigator rate (5 Hz), not every tick
+            if not t - self._fence_checked_s < geofence.CHECK_INTERVAL_S or self._fence_checked is not self.fence:
+                self._fence_checked_s, self._fence_checked = t, self.fence  # (a 256-vertex fence: ~40 us a test)
+                self._outside_fence = geofence.breached(
                     self.fence, (s.x_m, s.y_m, s.z_m), (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps), self.home,
                     self.settings)
             outside = self._outside_fence
