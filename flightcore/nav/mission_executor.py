@@ -95,6 +95,7 @@ class MissionExecutor:
         if not 0 <= seq < len(self.items):
             return False
         self.current, self.complete, self._phase, self.landing, self._entry = seq, False, None, False, None
+        self._roi_blend = None  # the ROI turn begins again from the heading flown then
         return True
 
     def resume(self) -> None:
@@ -103,6 +104,7 @@ class MissionExecutor:
         if self.complete:
             self.load(self.items)
         self._phase, self.landing, self._entry = None, False, None
+        self._roi_blend = None  # the nose turns to the ROI again from where it points now (it was held or orbited)
 
     def mission_state(self, in_mission_mode: bool) -> MissionState:
         if not self.items:

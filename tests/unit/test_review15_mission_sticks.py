@@ -145,3 +145,29 @@ def test_a_follow_target_jumping_1_km_is_chased_within_mpc_xy_vel_max_and_mpc_ac
             worst_a = max(worst_a, math.hypot(v[0] - v_prev[0], v[1] - v_prev[1]) / dt)
         v_prev, t = v, t + dt
     assert worst_v <= 12.0 + 1e-6 and worst_a <= 3.0 + 1e-6, (worst_v, worst_a)
+
+
+def test_a_mission_resumed_with_an_roi_turns_the_nose_from_where_it_points_not_in_one_step():
+    """The ROI turn was begun once per ROI: after a pause (HOLD, an orbit) that turned the nose, the resumed
+    mission's reference yaw jumped straight back to the ROI bearing in one tick."""
+    from flightcore.control.trajectories import Hover
+    from flightcore.nav.mission import MissionItem as I
+    from flightcore.nav.settings import FlightSettings
+    from flightmath.state import MeasuredState
+
+    def state(r):
+        return MeasuredState(r.x_m, r.y_m, r.z_m, r.vx_mps, r.vy_mps, r.vz_mps, 0, 0, r.yaw_rad, 0, 0, 0)
+
+    ex, s, ref, t = MissionExecutor(), FlightSettings(), Hover(0.0, 0.0, 3.0, 0.0), 0.0
+    ex.load((I("roi", (0.0, 50.0), 0.0), I("waypoint", (40.0, 0.0), 3.0), I("waypoint", (40.0, 40.0), 3.0)))
+    while t < 8.0:
+        r = ref.at(t)
+        new, _ = ex.update(t, state(r), r, False, s)
+        ref, t = new or ref, t + 0.001
+    r = ref.at(t)
+    held = Hover(r.x_m, r.y_m, r.z_m, r.yaw_rad + 1.5)  # paused, and the nose turned 1.5 rad meanwhile
+    t += 10.0
+    ex.resume()
+    new, _ = ex.update(t, state(held.at(t)), held.at(t), False, s)
+    assert abs(math.remainder(new.at(t).yaw_rad - held.at(t).yaw_rad, 2 * math.pi)) < 1e-6
+    assert abs(math.remainder(new.at(t + 0.02).yaw_rad - held.at(t).yaw_rad, 2 * math.pi)) < 0.02
