@@ -149,7 +149,10 @@ def _run(args) -> int:
         except Exception as e:  # zenoh raises its own ZError
             return fail("core", f"cannot open the zenoh session ({e})")
     pin_cpu(args.cpu)
-    params = ParamStore(args.params or default_params_path(args.instance), args.config)
+    # MAV_SYS_ID defaults to 1 + instance, as PX4's rcS sets it; a stored one is this boot's sysid (read once).
+    params = ParamStore(args.params or default_params_path(args.instance), args.config,
+                        defaults={"MAV_SYS_ID": sysid(args.instance)})
+    vehicle_sysid = int(params.get("MAV_SYS_ID"))
     for warning in params.load_warnings:
         print(f"core: {warning}", file=sys.stderr)
     from flightcore.io.params_saver import ParamSaver
@@ -198,14 +201,14 @@ def _run(args) -> int:
         face.ulog = ulog
     link = SimLink(args.instance, args.sim_host)
     loop = CoreLoop(core, link, args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face, flog=flog,
-                    label=f"sysid {sysid(args.instance)}")
+                    label=f"sysid {vehicle_sysid}")
     loop.ulog = ulog
     telemetry = None
     if session is not None:
-        telemetry = loop.telemetry = start_telemetry(args, session, loop, face, home)
+        telemetry = loop.telemetry = start_telemetry(args, session, loop, face, home, vehicle_sysid)
         if args.ros2:  # ROS 2 messages beside the telemetry, on its session (flightcore/io/ros2.py)
             from flightcore.io.ros2 import with_ros2
-            telemetry = loop.telemetry = with_ros2(telemetry, args.ros2, session, sysid(args.instance), home)
+            telemetry = loop.telemetry = with_ros2(telemetry, args.ros2, session, vehicle_sysid, home)
     link.on_idle = SimLossBeacon(link, core, face, telemetry)
     on_stop += [loop.stop, link.interrupt]
     gc.freeze()  # start-up objects out of the collector's way: old-generation passes pause ≈ 1 ms
@@ -308,7 +311,7 @@ class SimLossBeacon:
                 self.errors += 1
 
 
-def start_telemetry(args, session, loop, face, origin):
+def start_telemetry(args, session, loop, face, origin, vehicle_sysid: int):
     """The zenoh publisher of this vehicle."""
     import time
 
@@ -331,7 +334,6 @@ def start_telemetry(args, session, loop, face, origin):
             out.update(face.link_status())
         return out
 
-    vehicle_sysid = sysid(args.instance)
     publisher = TelemetryPublisher(session, vehicle_sysid, describe)
     if face is not None:
         face.on_text = publisher.event

@@ -212,11 +212,12 @@ class InProcessVehicle:
                  seed: int = 1, home=DEFAULT_HOME, signing_key=None, tlog_path=None, tlog_max_bytes=None):
         """`signing_key`: the signing key file (default: one of this vehicle's own, absent at first);
         `tlog_path`: a .tlog of the GCS link's traffic (at most `tlog_max_bytes`), or None for none."""
-        self.instance, self.sysid, self.home = instance, sysid(instance), home
+        self.instance, self.home = instance, home
         self.signing_key = Path(signing_key) if signing_key is not None else \
             Path(tempfile.mkdtemp(prefix="vehicle-")) / "signing.key"
         airframe = Airframe()
-        self.params = ParamStore(params_path, config)
+        self.params = ParamStore(params_path, config, defaults={"MAV_SYS_ID": sysid(instance)})  # as the core
+        self.sysid = int(self.params.get("MAV_SYS_ID"))  # this boot's sysid (1 + instance unless the file says)
         self.commander = Commander(FlightSettings.from_params(self.params.get), airframe=airframe)
         self.core = FlightCore(controller, GAIN_SETS[config], airframe, self.commander,
                                thrust_reversible=config == "paper")

@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as M
 
+from flightcore.io.mavlink import identity
 from flightcore.io.mavlink.streams import NAMES_BY_ID
 from flightcore.nav import bounds, failures, geofence
 from flightcore.nav import orbit as orbits
@@ -64,6 +65,14 @@ class CommandArgs(NamedTuple):
 Result = tuple[int, str]  # (MAV_RESULT, the reason to say, or "")
 
 
+# REQUEST_MESSAGE's param1 → the messages that answer it (identity.py), PX4's way.
+IDENTITY_MESSAGES = {
+    identity.PROTOCOL_VERSION_ID: lambda c, p: [identity.protocol_version()],
+    identity.AVAILABLE_MODES_ID: lambda c, p: identity.available_modes(round(p.p2) if math.isfinite(p.p2) else -1),
+    identity.CURRENT_MODE_ID: lambda c, p: [identity.current_mode(c.commander.status.mode)],
+}
+
+
 class Commands:
     def __init__(self, commander, origin: Home, takeoff_alt: Callable[[], float], latest: Callable, streams,
                  missions, broadcast: Callable[[str], bool], say: Callable[[str, Severity], None]):
@@ -90,6 +99,7 @@ class Commands:
             M.MAV_CMD_GET_MESSAGE_INTERVAL: self.get_message_interval,
             M.MAV_CMD_REQUEST_MESSAGE: self.request_message,
             M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self._sent("AUTOPILOT_VERSION", p),
+            M.MAV_CMD_REQUEST_PROTOCOL_VERSION: lambda p: self._answer([identity.protocol_version()]),
             M.MAV_CMD_INJECT_FAILURE: self.inject_failure,
         }
 
@@ -332,7 +342,19 @@ class Commands:
         self.commander.on_event(Event(text, severity))
 
     def request_message(self, p: CommandArgs) -> Result:
-        return self._sent(NAMES_BY_ID.get(int(p.p1)) if math.isfinite(p.p1) else None, p)
+        msg_id = int(p.p1) if math.isfinite(p.p1) else None
+        if msg_id in IDENTITY_MESSAGES:  # identity.py: answered on the asking link, as PX4's streams answer them
+            return self._answer(IDENTITY_MESSAGES[msg_id](self, p))
+        return self._sent(NAMES_BY_ID.get(msg_id), p)
+
+    def _answer(self, messages: list) -> Result:
+        """PROTOCOL_VERSION, AVAILABLE_MODES, CURRENT_MODE on the asking link; none to send is DENIED (PX4's
+        request_message returns false: an AVAILABLE_MODES index past the last mode)."""
+        if not messages:
+            return DENIED, "requested message not available (no such mode index)"
+        for msg in messages:
+            self.asking.send(msg)
+        return ACCEPTED, ""
 
     def _sent(self, name: str | None, p: CommandArgs) -> Result:
         if not (name and self.broadcast(name)):

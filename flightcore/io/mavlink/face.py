@@ -39,6 +39,7 @@ from flightcore.io.mavlink.missions import Missions
 from flightcore.io.mavlink.parameters import Parameters
 from flightcore.io.mavlink.router import Router, Target
 from flightcore.io.mavlink.setpoints import Setpoints
+from flightcore.io.mavlink.shell import Shell, ShellContext
 from flightcore.io.mavlink.signing import MAV_SIGN_CFG_DEFAULT, Signing
 from flightcore.io.mavlink.streams import Streams
 from flightcore.io.mavlink.textlimit import TextLimiter
@@ -59,6 +60,15 @@ MISSION_KINDS = ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_R
                  "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_CLEAR_ALL")
 
 
+def boot_sysid(params: ParamStore, instance: int) -> int:
+    """The sysid this boot: MAV_SYS_ID (default 1 + instance: flightcore.main gives the store that default, as PX4's
+    rcS sets it), or 1 + instance where the store does not declare it."""
+    try:
+        return int(params.get("MAV_SYS_ID"))
+    except KeyError:
+        return sysid(instance)
+
+
 class MavlinkFace:
     def __init__(self, instance: int, core, params: ParamStore, home: Home, host: str = "127.0.0.1",
                  tlog_path=None, remote: str = "127.0.0.1", links: list[Link] | None = None,
@@ -70,7 +80,7 @@ class MavlinkFace:
         tables' (tests); `signing_key`: the key file (default flightproto.signing.key_path(instance)).
         A key file that cannot be used raises flightproto.signing.SigningKeyError, an OSError.
         `log_dir`: the vehicle's log directory, whose .ulg files LOG_REQUEST_LIST lists (logs.py); None: none."""
-        self.sysid = sysid(instance)
+        self.sysid = boot_sysid(params, instance)  # MAV_SYS_ID as the store has it at boot, as PX4 reads it
         self.core, self.commander, self.params, self.origin = core, core.commander, params, home
         self.signing = Signing(key_path(instance) if signing_key is None else signing_key, self._sign_cfg)
         if links is None:
@@ -118,11 +128,13 @@ class MavlinkFace:
         r.add("SET_MODE", self._set_mode, Target.SYSTEM)
         r.add("PARAM_REQUEST_LIST", p.request_list)
         r.add("PARAM_REQUEST_READ", p.request_read)
-        r.add("PARAM_SET", p.set)
+        r.add("PARAM_SET", self._param_set)
         r.add("MISSION_SET_CURRENT", self.missions.set_current_msg)
         r.add(MISSION_KINDS, self.missions.handle)
         r.add("FILE_TRANSFER_PROTOCOL", ftp.refuse, Target.SYSTEM)
         r.add("SETUP_SIGNING", self._setup_signing)
+        self.shell = Shell(ShellContext(params, self._shell_set_param, self._shell_command, lambda: self.record, c))
+        r.add("SERIAL_CONTROL", self.shell.handle, Target.NONE)  # clients send it unaddressed (MAVProxy, PX4's tool)
         self.logs = LogDownload(log_dir, self.statustext, self._ulog_writing)
         r.add(("LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE"), self.logs.handle)
 
@@ -150,6 +162,7 @@ class MavlinkFace:
             for msg in link.receive(deadline_ns):
                 self.router.dispatch(link, msg)
         self.parameters.service()
+        self.shell.service()
         self.missions.service()
         if self.logs.busy:  # LOG_ENTRY / LOG_DATA within this service's budget
             self.logs.service(deadline_ns)
@@ -219,6 +232,51 @@ class MavlinkFace:
         if (msg.type == M.MAV_TYPE_GCS and link.name in DATA_LINK_LINKS
                 and (msg.get_signed() or not self.signing.required(link))):
             self.commander.gcs_heartbeat(self._t_us)
+
+    def _param_set(self, link, msg) -> None:
+        """PARAM_SET (parameters.py); a new MAV_SYS_ID is said to apply at the next boot, as PX4 reads it only then."""
+        self.parameters.set(link, msg)
+        if msg.param_id.rstrip("\0") == "MAV_SYS_ID":
+            self._say_sysid()
+
+    def _say_sysid(self) -> str:
+        new = int(self.params.get("MAV_SYS_ID"))
+        text = "" if new == self.sysid else f"MAV_SYS_ID {new} applies at the next boot (sysid {self.sysid} until then)"
+        if text:
+            self.statustext(text, Severity.NOTICE)
+        return text
+
+    def _shell_set_param(self, name: str, value: float, signed: bool):
+        """The shell's `param set`: PARAM_SET's path (its signing rule, the store, applied at the next tick) and
+        the PARAM_VALUE every link hears, so a ground station's copy follows. → (accepted, text)."""
+        from flightcore.io.mavlink.parameters import SIGNED_ONLY
+
+        if name in SIGNED_ONLY and self.signing.active and not signed:
+            return False, f"{name} changes only in a signed message while signing is on"
+        result = self.params.set(name, value)
+        if not result.accepted:
+            return False, result.reason
+        self.parameters.apply(name)
+        self.send_all(self.parameters.value(self.params.index(name)))
+        return True, self._say_sysid() if name == "MAV_SYS_ID" else ""
+
+    def _shell_command(self, cmd: int, *params: float):
+        """The shell's commands as a COMMAND_LONG through the command table: → (MAV_RESULT, reason, what the
+        commander said while deciding), the reason said as the table says it."""
+        events = self.core.events
+        before = len(events)
+        p = (list(params) + [0.0] * 7)[:7]
+        msg = M.MAVLink_command_long_message(self.sysid, 1, cmd, 0, *p)
+        self.commands.asking = self.links[0] if self.links else None
+        try:
+            result, reason = self.commands.result_of(msg)
+        except Exception as e:  # as Commands.handle: a handler's bug is FAILED, said, and the flight goes on
+            self.commands.failed += 1
+            result, reason = M.MAV_RESULT_FAILED, f"command {cmd} failed: {type(e).__name__}: {e}"
+        said = [events[i].text for i in range(before, len(events))]
+        if reason and result != M.MAV_RESULT_ACCEPTED:
+            self.statustext(reason, Severity.WARNING)
+        return result, reason, said
 
     def _setup_signing(self, link, msg) -> None:
         accepted, text = self.signing.setup(link, msg, self.commander.armed)
