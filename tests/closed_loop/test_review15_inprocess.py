@@ -78,3 +78,19 @@ def test_a_fence_polygon_closed_as_a_ring_is_taken():
     assert upload(c, fence_items(home, [(kind, inclusion, vertices + vertices[:1])]), FENCE) == M.MAV_MISSION_ACCEPTED
     fence = v.commander.fence
     assert fence and fence.contains(0.0, 0.0) and not fence.contains(12.0, 0.0) and len(download(c, FENCE)) == 5
+
+
+def test_the_geofence_is_tested_at_5_hz_not_every_tick(monkeypatch):
+    """PX4's navigator tests its geofence every 0.2 s (GF_PREDICT's braking point allows for that interval); testing
+    a 256-vertex fence at every 1 kHz tick cost ~40 us of a ~90 us core tick."""
+    from flightcore.nav import geofence
+
+    calls = []
+    real = geofence.breached
+    monkeypatch.setattr(geofence, "breached", lambda *a: calls.append(1) or real(*a))
+    v = InProcessVehicle()
+    c = v.client("api")
+    assert upload(c, fence_items(home_of(c), [SQUARE]), FENCE) == M.MAV_MISSION_ACCEPTED
+    calls.clear()
+    v.run(1.0)
+    assert 4 <= len(calls) <= 6
