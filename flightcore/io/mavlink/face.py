@@ -30,11 +30,13 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as M
 
 from flightcore.io.loop import FACE_DIVISOR
-from flightcore.io.mavlink import ftp
+from flightcore.io.mavlink import parampck
 from flightcore.io.mavlink.commands import Commands
+from flightcore.io.mavlink.ftp import FtpServer
 from flightcore.io.mavlink.link import Link, UdpLink
 from flightcore.io.mavlink.logs import LogDownload
 from flightcore.io.mavlink.manual import PilotInputs
+from flightcore.io.mavlink.metadata import Metadata
 from flightcore.io.mavlink.missions import Missions
 from flightcore.io.mavlink.parameters import Parameters
 from flightcore.io.mavlink.router import Router, Target
@@ -50,6 +52,7 @@ from flightcore.tick import NOMINAL_DT_US
 from flightmath.geo import Home
 from flightproto import statustext
 from flightproto.modes import mode_from_custom
+from flightproto.paths import data_dir
 from flightproto.ports import mavlink_links, sysid
 from flightproto.signing import key_path
 from flightproto.statustext import Severity
@@ -131,7 +134,12 @@ class MavlinkFace:
         r.add("PARAM_SET", self._param_set)
         r.add("MISSION_SET_CURRENT", self.missions.set_current_msg)
         r.add(MISSION_KINDS, self.missions.handle)
-        r.add("FILE_TRANSFER_PROTOCOL", ftp.refuse, Target.SYSTEM)
+        # MAVLink FTP, read-only: the data directory (never its signing key), the logs, the component metadata
+        self.streams.metadata = metadata = Metadata(params)
+        self.ftp = FtpServer(data_dir(instance), log_dir or data_dir(instance) / "logs", metadata.files(),
+                             (key_path(instance), signing_key or key_path(instance)),
+                             lambda path: parampck.pack(params, path), self.statustext, clock)
+        r.add("FILE_TRANSFER_PROTOCOL", self.ftp.handle, Target.SYSTEM)
         r.add("SETUP_SIGNING", self._setup_signing)
         self.shell = Shell(ShellContext(params, self._shell_set_param, self._shell_command, lambda: self.record, c))
         r.add("SERIAL_CONTROL", self.shell.handle, Target.NONE)  # clients send it unaddressed (MAVProxy, PX4's tool)
@@ -164,6 +172,7 @@ class MavlinkFace:
         self.parameters.service()
         self.shell.service()
         self.missions.service()
+        self.ftp.service(deadline_ns)  # bursts, within this service's budget; nothing while idle
         if self.logs.busy:  # LOG_ENTRY / LOG_DATA within this service's budget
             self.logs.service(deadline_ns)
         self._say_tlog_full()

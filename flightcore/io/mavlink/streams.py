@@ -16,6 +16,7 @@ import time
 
 from pymavlink.dialects.v20 import common as M
 
+from flightcore.io.mavlink.metadata import COMPONENT_INFORMATION_ID, COMPONENT_METADATA_ID
 from flightcore.io.mavlink.requested import Requested
 from flightmath.frames import euler_nwu_to_ned, euler_to_quat, flu_to_frd, nwu_to_ned, quat_nwu_to_ned, wrap_pi
 from flightmath.geo import Home, ned_to_geodetic
@@ -37,7 +38,8 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | 
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+                | M.MAV_PROTOCOL_CAPABILITY_FTP)  # served (ftp.py), as PX4's send_autopilot_capabilities sets it
 # Default stream rates (Hz), PX4-like for a GCS link.
 DEFAULT_RATES_HZ = {
     "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 2.0, "ATTITUDE": 20.0,
@@ -51,6 +53,10 @@ ON_REQUEST = ("HIGHRES_IMU", "SCALED_IMU", "SCALED_PRESSURE", "ATTITUDE_TARGET",
               "ACTUATOR_OUTPUT_STATUS", "ALTITUDE", "GPS_GLOBAL_ORIGIN")
 MSG_IDS = {name: getattr(M, f"MAVLINK_MSG_ID_{name}")
            for name in (*DEFAULT_RATES_HZ, *ON_REQUEST, "AUTOPILOT_VERSION")}
+# Sent only when asked for (REQUEST_MESSAGE), never streamed, as PX4's; not in pymavlink's dialect (metadata.py).
+ANSWER_ONLY = {"AUTOPILOT_VERSION": M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, "COMPONENT_METADATA": COMPONENT_METADATA_ID,
+               "COMPONENT_INFORMATION": COMPONENT_INFORMATION_ID}
+MSG_IDS.update(ANSWER_ONLY)
 NAMES_BY_ID = {v: k for k, v in MSG_IDS.items()}
 # REQUEST_DATA_STREAM's groups (the old way MAVProxy and others ask for rates), as ArduPilot and PX4 map them.
 DATA_STREAMS = {
@@ -75,6 +81,7 @@ class Streams:
         self.sysid, self.commander, self.origin = sysid, commander, origin
         self.mav = new_mavlink(sysid, 1)  # builds messages; each link packs and numbers them itself
         self.requested = Requested(self.mav, origin, lambda: commander.home, max_thrust_n)
+        self.metadata = None  # metadata.Metadata: COMPONENT_METADATA's files (the face sets it)
         self.interval_us = {name: _default_us(name) for name in DEFAULT_RATES_HZ}  # < 0: off
         self._due_us: dict[str, int] = {}
         self._active: dict[str, int] = {}  # the streams on, {name: interval µs}: all `due` looks at
@@ -123,7 +130,7 @@ class Streams:
         → why not, or None. A NaN or infinite interval means nothing (PX4 reads NaN as the default and +inf as off,
         by accident of its comparisons); HEARTBEAT's 1 Hz is not the client's to change, as in PX4."""
         name = NAMES_BY_ID.get(int(round(msg_id))) if math.isfinite(msg_id) else None
-        if name is None or name == "AUTOPILOT_VERSION":
+        if name is None or name in ANSWER_ONLY:
             return f"message interval: message {msg_id:g} cannot be streamed"
         if name == "HEARTBEAT":
             return "message interval: HEARTBEAT's rate is fixed at 1 Hz"
@@ -168,6 +175,8 @@ class Streams:
             state = M.MAV_STATE_ACTIVE if status.armed else M.MAV_STATE_STANDBY
             return mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, custom_mode(status.mode),
                                         state, 3)
+        if name in ("COMPONENT_METADATA", "COMPONENT_INFORMATION"):
+            return None if self.metadata is None else self.metadata.message(name, boot_ms)
         if name == "AUTOPILOT_VERSION":
             return mav.autopilot_version_encode(CAPABILITIES, 1 << 24 | 14 << 16, 0, 0, 0, [0] * 8, [0] * 8,
                                                 [0] * 8, 0, 0, self.sysid)
