@@ -137,6 +137,16 @@ def _f32(v: float) -> float:
     return v if -_FLOAT32_MAX <= v <= _FLOAT32_MAX or v != v else math.copysign(math.inf, v)
 
 
+def _version() -> str:
+    """The installed flightstack's version (PX4 puts its git hash in ver_sw)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("flightstack")
+    except PackageNotFoundError:
+        return "unknown"
+
+
 def new_ulog_path(log_dir: Path, when: float | None = None) -> Path:
     """PX4's dated name: <log_dir>/YYYY-MM-DD/HH_MM_SS.ulg (UTC), a suffix _n if that second is taken."""
     t = time.gmtime(when)
@@ -225,7 +235,7 @@ class FlightULog:
                  max_thrust_n: float = 1.0, reversible: bool = False, err=None):
         self.log_dir, self.commander, self.params, self.sysid = Path(log_dir), commander, params, sysid
         self.origin = origin
-        self.info = {"sys_name": "flightstack", "ver_hw": "SITL", "ver_sw": "flightstack", "sys_os_name": "Linux",
+        self.info = {"sys_name": "flightstack", "ver_hw": "SITL", "ver_sw": _version(), "sys_os_name": "Linux",
                      "sys_mcu": "python", "sys_uuid": f"flightstack-sysid-{sysid}", **(info or {})}
         self.max_thrust_n = max_thrust_n
         self.reversible = 0xF if reversible else 0

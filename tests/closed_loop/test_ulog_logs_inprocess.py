@@ -137,11 +137,15 @@ def test_log_erase_keeps_the_log_being_written_and_nothing_outside(flown):
     assert entry.num_logs == 1 and entry.size == os.path.getsize(writing)
 
 
-def test_flightstack_log_summarises_a_ulog(flown, capsys):
+def test_flightstack_log_summarises_a_ulog(flown, capsys, tmp_path):
     from flightstack import logview
 
     v, _, _ = flown
     path = v.ulog.files[-1]
     assert logview.run(argparse.Namespace(file=path, plot=None, json=False)) == 0
     out = capsys.readouterr().out
-    assert "ULog" in out and "flightstack_controller" in out and "parameters" in out
+    assert "ULog: flightstack" in out and "flightstack_controller" in out and "1000.0 Hz" in out
+    cut = tmp_path / "cut.ulg"
+    cut.write_bytes(path.read_bytes()[:12])  # cut inside its header: one line and exit code 2
+    assert logview.run(argparse.Namespace(file=cut, plot=None, json=False)) == 2
+    assert "not a readable ULog" in capsys.readouterr().err
