@@ -67,7 +67,6 @@ class GroundStation:
         self._wanted = select  # shown first once it is seen
         self._reference: Home | None = None  # the page's frame: the first vehicle origin seen
         self.waypoints: list[tuple[float, float, float]] = []  # added on the page: north, east, up (m)
-        self.plans: dict[int, tuple] = {}  # sysid → (fence, rally) items of the .plan loaded for it, to draw
         self._shown = None  # (sysid, t, values, controller): the full-rate plots' window as last drawn
         self.frames = 0
         self.panel_updates = 0
@@ -190,8 +189,6 @@ class GroundStation:
         except ValueError as e:
             self._say(f"cannot use {f.name}: {e}")
             return
-        if mission.has_fence_rally and self.selected is not None:  # drawn for the vehicle it goes to
-            self.plans[self.selected] = (mission.fence, mission.rally)
         self._do(lambda link: link.upload(mission.items, f.name, plan=mission))
 
     def _add_waypoint(self) -> None:
@@ -268,9 +265,9 @@ class GroundStation:
                 model.place(self._offset((snap["status"] or {}).get("origin")))
                 model.paths(snap["trail"], snap["ref_trail"])
                 model.mission(snap["mission"])
-                fence, rally = self.plans.get(sysid, ((), ()))
-                model.fence(plan_shapes(fence, rally, (snap["status"] or {}).get("origin")))
                 link = self.links.get(sysid)  # a vehicle never selected has no link: not checked yet
+                fence, rally = link.plan_shown if link is not None else ((), ())  # what it accepted
+                model.fence(plan_shapes(fence, rally, (snap["status"] or {}).get("origin")))
                 model.marks(lost=age > STALE_S, mavlink=mavlink_state(link) if link is not None else "unchecked")
         self.frames += 1
 

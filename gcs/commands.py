@@ -51,6 +51,7 @@ class VehicleLink:
         self._out = out or sys.stderr
         self.signing = False
         self._key_stamp = None
+        self.plan_shown: tuple = ((), ())  # the (fence, rally) items the vehicle accepted from a .plan: drawn
         self._refresh_signing()
         self.params: dict[str, tuple[float, int]] = {}  # name → (value, MAV_PARAM_TYPE), as the vehicle said
         self.param_count = 0
@@ -241,6 +242,8 @@ class VehicleLink:
                                                 (M.MAV_MISSION_TYPE_RALLY, "rally points", plan.rally)):
                     MissionClient(self.conn, self.sysid, observer=self._observe, mission_type=mission_type).upload(lst)
                     self.say(f"{label}: {len(lst)} {noun} uploaded")
+                    fence, rally = self.plan_shown  # drawn once the vehicle has it: a refused list is not its
+                    self.plan_shown = (lst, rally) if mission_type == M.MAV_MISSION_TYPE_FENCE else (fence, lst)
             client.upload(items)
             self.say(f"{label}: {len(items)} items uploaded")
         except MissionError as e:

@@ -171,3 +171,35 @@ def test_a_mission_resumed_with_an_roi_turns_the_nose_from_where_it_points_not_i
     new, _ = ex.update(t, state(held.at(t)), held.at(t), False, s)
     assert abs(math.remainder(new.at(t).yaw_rad - held.at(t).yaw_rad, 2 * math.pi)) < 1e-6
     assert abs(math.remainder(new.at(t + 0.02).yaw_rad - held.at(t).yaw_rad, 2 * math.pi)) < 0.02
+
+
+def test_the_page_draws_only_the_fence_and_rally_points_the_vehicle_accepted(monkeypatch):
+    """The page drew a loaded .plan's fence before it was uploaded: one the vehicle refused (a self-crossing polygon,
+    its old fence kept) was drawn as the vehicle's. Now the link records each list once its upload is accepted."""
+    from gcs import commands
+    from groundtools.missionclient import MissionError
+    from groundtools.planfile import Mission
+    from groundtools.planfile import MissionItem as Item
+
+    fence = [Item(M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, M.MAV_FRAME_GLOBAL_INT, 50.0, x=473977000, y=85456000)]
+    rally = [Item(M.MAV_CMD_NAV_RALLY_POINT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, x=473977000, y=85456000, z=10.0)]
+    refused_type = []
+
+    class Client:
+        def __init__(self, conn, sysid, observer=None, mission_type=0):
+            self.mission_type = mission_type
+
+        def upload(self, items):
+            if self.mission_type in refused_type:
+                raise MissionError("refused: MAV_MISSION_ERROR")
+
+    monkeypatch.setattr(commands, "MissionClient", Client)
+    link = commands.VehicleLink.__new__(commands.VehicleLink)
+    link.sysid, link.conn, link.plan_shown, link.said = 1, None, ((), ()), []
+    link.say, link._observe = link.said.append, None
+    plan = Mission([], fence=fence, rally=rally, has_fence_rally=True)
+    link._do_mission([], "a.plan", plan)
+    assert link.plan_shown == (fence, rally)
+    refused_type.append(M.MAV_MISSION_TYPE_FENCE)
+    link._do_mission([], "b.plan", Mission([], fence=fence[:0], rally=rally[:0], has_fence_rally=True))
+    assert link.plan_shown == (fence, rally)  # refused: what the vehicle keeps is still drawn
