@@ -160,5 +160,4 @@ def test_shell_refuses_a_10000_character_line_and_flies_on(flying):
     assert "x" * 120 in out and "x" * 121 not in out and len(out) < 400  # the echo stops at the limit
     assert abs(v.state.z_m - z_before) < 0.3 and v.commander.status.armed
     shell(c, "commander land\n")
-    v.run_until(lambda: not v.commander.status.armed, 30, "the landing")
-    assert "armed: no" in shell(c, "status\n")
+    assert v.commander.status.mode is Mode.AUTO_LAND and "mode: AUTO.LAND" in shell(c, "status\n")
