@@ -200,6 +200,11 @@ def _run(args) -> int:
     if face is not None:
         face.ulog = ulog
     link = SimLink(args.instance, args.sim_host)
+    from flightcore.io.simsettings import SimSettings
+    from flightcore.nav.commander import Event
+
+    # The simulator's live settings (SIM_WIND_*, SIM_DIST_*): every one at each connect, and each when it is set.
+    link.settings = SimSettings(params, lambda text, severity: core.events.append(Event(text, severity)))
     loop = CoreLoop(core, link, args.exit_on_sim_loss, busy_poll=args.busy_poll, face=face, flog=flog,
                     label=f"sysid {vehicle_sysid}")
     loop.ulog = ulog

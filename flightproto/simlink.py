@@ -12,6 +12,28 @@ controller amplifies. ODOMETRY: frame LOCAL_NED for pose and twist, body rates F
 
 Motor commands: controls[0:4] = Ω_i/Ω_max for rotors 1–4 (eq 5's numbering), in [0, 1] for a real
 vehicle; flightmath.rotors holds the convention (signed commands in the `paper` config).
+
+Settings (link version 2), core → simulator: the world's live settings (wind, the paper's disturbance profiles;
+the table is flightproto/sim_settings.py) travel as MAVLink's own parameter protocol, addressed to the simulator's
+component (system 1 + I, component SIM_COMPONENT): one PARAM_SET per setting (REAL32, the number itself, integers
+too), which the simulator answers with the PARAM_VALUE now in force. Nothing else on the link changes: no field of
+the per-tick messages is touched, and nothing is sent while no setting changes (the lockstep's speed is measured).
+- At every connect the core first sends PARAM_SET SIMLINK_VERSION = its link version, then every setting: a
+  restarted simulator gets the core's current wind, a restarted core finds the world set as its parameters say.
+- The simulator answers the handshake with PARAM_VALUE SIMLINK_VERSION = its own version. Equal versions: the
+  settings that follow are applied (each answered). Different: the simulator applies none of them (said once,
+  counted), and the core, seeing another version, sends no more (said once). No answer at all is a simulator of
+  link version 1 (older than settings): it counts the PARAM_SETs as other messages and ignores them; the core
+  says so when a setting is changed.
+- A setting is read by the simulator between ticks, while it waits for the answer to the tick it sent, and applied
+  at once, so the step that follows (the next tick) integrates with it. A value outside the table's range, not
+  finite, or of an unknown name is refused: the PARAM_VALUE answers the value still in force.
+- The core refuses such values before anything is sent (its parameter store's usual refusal, PARAM_VALUE and
+  STATUSTEXT to the client that asked), so they reach the wire only from a broken or hostile peer.
+Why PARAM_SET: it is the standard message whose meaning is exactly "set this named value on that component",
+with a standard answer (PARAM_VALUE) that both confirms the value in force and lets a version be handshaken
+without a message of our own; COMMAND_LONG has no standard command for wind, and PARAM_EXT_SET (string values)
+would add text parsing for numbers.
 """
 
 from __future__ import annotations
@@ -23,6 +45,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flightmath.frames import flu_to_frd, measured_from_ned, measured_to_ned, nwu_to_ned
 from flightmath.state import MeasuredState
+from flightproto.sim_settings import BY_NAME as SETTINGS_BY_NAME
+from flightproto.sim_settings import SETTINGS, SIMLINK_VERSION, VERSION_NAME
 
 GPS_PERIOD_TICKS = 100  # 10 Hz, a GPS receiver's rate
 MOTORS = 4
@@ -143,3 +167,45 @@ def encode_actuators(mav, t_us: int, commands: tuple, armed: bool) -> bytes:
     controls = list(commands) + _ZERO12
     mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
     return _pack(mav, mav.hil_actuator_controls_encode(t_us, controls, mode, LOCKSTEP_FLAG))
+
+
+# --- Settings (link version 2): core → simulator, PARAM_SET; simulator → core, PARAM_VALUE -----------------------
+
+SIM_COMPONENT = 51  # the simulator's component id on the link (its frames go out as system 1 + I, component 51)
+_REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+_SETTING_INDEX = {s.name: i for i, s in enumerate(SETTINGS)}
+
+
+def _param_id(name: str) -> bytes:
+    return name.encode("ascii")
+
+
+def encode_handshake(mav, sim_system: int, version: int = SIMLINK_VERSION) -> bytes:
+    """PARAM_SET SIMLINK_VERSION = the core's link version: the first thing a core of version ≥ 2 sends."""
+    return _pack(mav, mav.param_set_encode(sim_system, SIM_COMPONENT, _param_id(VERSION_NAME), float(version), _REAL32))
+
+
+def encode_setting(mav, sim_system: int, name: str, value: float) -> bytes:
+    """PARAM_SET of one setting (flightproto.sim_settings), the value as the number itself."""
+    if name not in SETTINGS_BY_NAME:
+        raise ValueError(f"unknown simulator setting {name!r}")
+    return _pack(mav, mav.param_set_encode(sim_system, SIM_COMPONENT, _param_id(name), float(value), _REAL32))
+
+
+def encode_setting_value(mav, name: str, value: float) -> bytes:
+    """The simulator's answer: PARAM_VALUE with the value now in force (for the handshake: its link version)."""
+    index = _SETTING_INDEX.get(name, 65535)  # the handshake is no setting: an index outside the table
+    return _pack(mav, mav.param_value_encode(_param_id(name), float(value), _REAL32, len(SETTINGS), index))
+
+
+def setting_of(msg) -> tuple[str, float]:
+    """(name, value) of a PARAM_SET or PARAM_VALUE (pymavlink's message); the name as the wire has it."""
+    name = msg.param_id
+    if isinstance(name, bytes):
+        name = name.decode("ascii", "replace")
+    return name.rstrip("\x00"), float(msg.param_value)
+
+
+def for_simulator(msg, sim_system: int) -> bool:
+    """A PARAM_SET addressed to this simulator (or broadcast)."""
+    return msg.target_system in (0, sim_system) and msg.target_component in (0, SIM_COMPONENT)

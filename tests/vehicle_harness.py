@@ -229,6 +229,10 @@ class InProcessVehicle:
         self.face = MavlinkFace(instance, self.core, self.params, home, links=list(self.links.values()),
                                 clock=lambda: self.t_us * 1e-6, signing_key=self.signing_key)
         self.sim = SimVehicle(airframe, plant_config(config), DisturbanceProfile(), seed=seed)
+        # The simulator's live settings (SIM_WIND_*, SIM_DIST_*) over the link's codec, in memory.
+        from sim_settings_wire import MemorySettingsWire
+
+        self.sim_settings = MemorySettingsWire(self.params, self.sim, self.core, sysid(instance))
         self.said: list[str] = []  # what the commander said, in order
         self.record = None
         self._clients = 0

@@ -13,6 +13,10 @@ already has a core (it closes a second one at once), is said so — each reason 
 every REPEAT_S with the number of attempts since — instead of a connect and a loss per attempt. While no state
 flows (no simulator, or one that has stalled) `on_idle` is called at least every IDLE_S of wall clock: the core
 heartbeats from there. `interrupt` (a stop) ends every wait at once.
+
+Live settings (link version 2, flightproto/simlink.py "Settings"): with `settings` (flightcore.io.simsettings) set,
+every connect sends the version handshake and every setting before the first answer, and the simulator's PARAM_VALUE
+answers go to it; nothing of it runs per tick.
 """
 
 from __future__ import annotations
@@ -68,6 +72,7 @@ class SimLink:
         self._said: tuple[str, float] | None = None  # (reason, when) of the last reason said
         self._unsaid = 0  # attempts that failed for the reason said, since it was said
         self._interrupted = False
+        self.settings = None  # flightcore.io.simsettings.SimSettings (the simulator's live settings), or None
 
     @property
     def sensor(self):
@@ -126,6 +131,8 @@ class SimLink:
         self.connections += 1
         self._connected_at = time.monotonic()
         self._said, self._unsaid = None, 0
+        if self.settings is not None:  # the version handshake and every setting, before the first answer
+            self.settings.attach(s.sendall, self.mav, self.mav.srcSystem)
         return True
 
     def _greet(self) -> str | None:
@@ -189,6 +196,8 @@ class SimLink:
             self.on_idle()
 
     def _drop(self) -> None:
+        if self.settings is not None:
+            self.settings.detach()
         if self.sock is not None:
             self.sock.close()
             self.sock = None
@@ -267,6 +276,8 @@ class SimLink:
             out.append((msg.time_usec, decode_state(msg)))
         elif kind == "BAD_DATA":
             self.bad_frames += 1
+        elif kind == "PARAM_VALUE" and self.settings is not None:  # the simulator's answer to a setting
+            self.settings.answer(msg)
 
     def _spin_recv(self, timeout_s: float) -> bytes:
         self.sock.settimeout(0.0)

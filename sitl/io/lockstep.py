@@ -5,7 +5,11 @@ HIL_ACTUATOR_CONTROLS with the same time_usec and finite commands, and only then
 step — never a silent zero command. While waiting, the tick's messages are re-sent every RESEND_S (a
 frame lost to garbage on the link must not deadlock both ends; the core answers a repeat from its cache),
 and a stall longer than stall_timeout_s is reported once. Answers for other ticks, other message types,
-bad frames and second clients are counted and ignored.
+bad frames and second clients are counted and ignored. A PARAM_SET for the simulator is a live setting (link
+version 2, flightproto/simlink.py "Settings"): sitl.io.settings checks it and applies it between steps in the
+stream's order — one read before the tick's answer before that answer's step, one that follows the answer (the
+core sends a setting after answering the tick it was asked for in) right after it, so from the next tick on —
+and the PARAM_VALUE in force goes back to the core.
 
 While no core is connected nothing is integrated: time stands still, and the vehicle with it, exactly as the last
 answer left it — on the ground at the start, or wherever it was flying when its core went away (its rotors at
@@ -38,9 +42,11 @@ from flightproto.simlink import (
     encode_gps,
     encode_sensor,
     encode_state,
+    for_simulator,
     new_mavlink,
     single_actuators_frame,
 )
+from sitl.io.settings import SettingsPeer
 from sitl.io.statelog import StateLog
 from sitl.model.vehicle import SimVehicle
 
@@ -61,6 +67,7 @@ class LinkCounters:
     other_messages: int = 0
     stale_answers: int = 0  # for a tick already stepped (late or duplicated)
     future_answers: int = 0  # for a tick not yet sent (wrong time_usec)
+    settings: int = 0  # PARAM_SETs for the simulator (live settings and handshakes)
     invalid_answers: int = 0  # right tick, non-finite or missing commands
     extra_clients: int = 0
     late_ticks: int = 0  # paced runs: a tick that started more than one period late
@@ -90,6 +97,8 @@ class LockstepServer:
         self.host, self.port = host, sim_port(instance)
         self.counters = LinkCounters()
         self.mav = new_mavlink(1 + instance, 51)
+        self.settings = SettingsPeer(vehicle, self.say)
+        self._after_step: list = []  # settings that followed the tick's answer in the stream: applied after its step
         self._listener: socket.socket | None = None
         self._client: socket.socket | None = None
         self._client_lock = threading.Lock()
@@ -150,6 +159,8 @@ class LockstepServer:
                 raise Shutdown
         self.counters.connects += 1
         self.mav = new_mavlink(1 + self.instance, 51)  # no half frame left by the last core
+        self.settings.reset()  # the new core handshakes anew; the world keeps its settings until it sends its own
+        self._after_step.clear()  # the last core's: this one sends every setting at once
         self.say(f"core connected at t = {self.vehicle.t_us / 1e6:.3f} s")
         return self._client
 
@@ -249,9 +260,30 @@ class LockstepServer:
                     c.future_answers += 1
             elif kind == "BAD_DATA":
                 c.bad_frames += 1
+            elif kind == "PARAM_SET" and for_simulator(msg, self.mav.srcSystem):
+                c.settings += 1
+                if chosen is None:
+                    self._setting(msg)
+                else:
+                    self._after_step.append(msg)
             else:
                 c.other_messages += 1
         return chosen
+
+    def _settings_after_step(self) -> None:
+        pending, self._after_step = self._after_step, []
+        for msg in pending:
+            self._setting(msg)
+
+    def _setting(self, msg) -> None:
+        """A live setting, between ticks: applied now (so the next step has it), its PARAM_VALUE sent back."""
+        reply = self.settings.handle(self.mav, msg)
+        sock = self._client
+        if reply is not None and sock is not None:
+            try:
+                sock.sendall(reply)
+            except OSError:  # the core went away: the wait for its answer finds out
+                pass
 
     def run(self) -> int:
         """Serve until stopped (or `duration_s` of simulated time has passed). → exit code."""
@@ -287,6 +319,8 @@ class LockstepServer:
                         self._drop_client()
                         break
                     v.step(commands)
+                    if self._after_step:  # settings sent after this tick's answer: from the next tick on
+                        self._settings_after_step()
                     if self.log is not None:
                         self.log.write(v.t_us * 1e-6, v.state, v.wrench, v.rotor_speeds_radps, commands)
                     k += 1

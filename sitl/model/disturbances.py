@@ -9,7 +9,7 @@ with random frequencies and phases — smooth, bounded and exactly repeatable fo
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -50,6 +50,12 @@ class DisturbanceProfile:
 
     def active(self) -> dict[str, ChannelProfile]:
         return {k: v for k, v in self.channels.items() if v.kind != "none"}
+
+    def scaled(self, factor: float) -> DisturbanceProfile:
+        """The same profile with every channel's amplitude × `factor` (SIM_DIST_SCALE); 1 is this very profile."""
+        if factor == 1.0:
+            return self
+        return DisturbanceProfile({k: replace(v, amplitude=v.amplitude * factor) for k, v in self.channels.items()})
 
     def function(self, ops: Ops = SCALAR):
         """Returns d(t) → (d_T, d_τx, d_τy, d_τz, d_φ, d_θ) in the model's order.

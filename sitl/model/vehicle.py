@@ -25,6 +25,7 @@ from sitl.model.disturbances import DisturbanceProfile
 from sitl.model.dynamics import PlantConstants, ground_contact, hover_state, make_stepper
 from sitl.model.rotors import RotorBank
 from sitl.model.sensors import ImuSpec, RawSensors, StateNoise
+from sitl.model.wind import Air
 
 ON_GROUND = hover_state(0.0)
 
@@ -33,7 +34,8 @@ class SimVehicle:
     """State (PlantState, NWU/FLU) at time `t_us`; `step(commands)` advances it by `dt_us`."""
 
     __slots__ = ("airframe", "config", "dt_us", "_h", "t_us", "state", "_step", "_dist", "_rotor_consts", "_direct",
-                 "rotors", "_noise", "_raw", "thrust_n", "wrench", "rotor_speeds_radps")
+                 "rotors", "_noise", "_raw", "thrust_n", "wrench", "rotor_speeds_radps", "seed", "disturbance", "air",
+                 "_rk4")
 
     def __init__(self, airframe: Airframe, config: PlantConfig, disturbance: DisturbanceProfile, seed: int = 0,
                  dt_us: int = 1000, initial_state: PlantState = ON_GROUND):
@@ -42,8 +44,10 @@ class SimVehicle:
         self._h = dt_us * 1e-6
         self.t_us = 0
         self.state = PlantState._make(float(v) for v in initial_state)
-        self._step = make_stepper(PlantConstants.of(airframe))
+        self._rk4 = self._step = make_stepper(PlantConstants.of(airframe))
+        self.seed, self.disturbance = seed, disturbance
         self._dist = disturbance.function()
+        self.air = Air(airframe.mass_kg, self._h, seed)  # still until set_wind: the paper's drag-free model
         self._rotor_consts = RotorConstants.of(airframe)
         self._direct = config.direct_wrench
         self.rotors = RotorBank(airframe, self._h, lag=config.rotor_lag)
@@ -105,3 +109,21 @@ class SimVehicle:
             s = ground_contact(s)
         self.state = s
         self.t_us += self.dt_us
+
+
+# Live settings (sitl.io.settings applies them between ticks): they take effect from the next step on, and cost the
+# step nothing while off (the stepper is then the bare RK4, the disturbance function the profile's own). Functions,
+# not methods, on purpose: flightstack.experiment.fastloop reads the attributes no method assigns (`_step`, `_dist`)
+# once before its loop, which stays true there — an experiment never changes the world's settings during a run.
+
+
+def set_wind(vehicle: SimVehicle, speed_mps: float, from_deg: float, dir_z_deg: float, turbulence_mps: float) -> None:
+    """The wind (sitl.model.wind, ArduPilot's SIM_WIND_* meaning) from the next step on; no wind: no drag at all."""
+    air = vehicle.air
+    air.set(speed_mps, from_deg, dir_z_deg, turbulence_mps)
+    vehicle._step = air.stepper(vehicle._rk4) if air.active else vehicle._rk4
+
+
+def set_disturbance(vehicle: SimVehicle, profile: DisturbanceProfile) -> None:
+    """The disturbance profile (sitl.model.disturbances) from the next step on, on the same clock."""
+    vehicle.disturbance, vehicle._dist = profile, profile.function()
