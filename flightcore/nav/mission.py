@@ -219,14 +219,16 @@ def check_jumps(items: tuple) -> Rejection | None:
         if it.kind == "jump" and it.jump_to >= n:
             return Rejection(M.MAV_MISSION_INVALID_PARAM1,
                              f"item {i}: DO_JUMP to item {it.jump_to}, but the mission has {n} items (0..{n - 1})")
+    ends = set()  # items from which the walk reaches a position item or the end: each walked once (O(n), not O(n²))
     for i, it in enumerate(items):
         if it.kind != "jump" or it.repeat == 0:
             continue
         j, seen = it.jump_to, set()
-        while j < n and items[j].kind not in POSITION_KINDS and j not in seen:
+        while j < n and items[j].kind not in POSITION_KINDS and j not in seen and j not in ends:
             seen.add(j)
             nxt = items[j]
             j = nxt.jump_to if nxt.kind == "jump" and nxt.repeat > 0 else j + 1
+        ends |= seen
         if j in seen:
             return Rejection(M.MAV_MISSION_INVALID,
                              f"item {i}: DO_JUMP to item {it.jump_to} loops without a position item to fly")

@@ -203,3 +203,14 @@ def test_the_page_draws_only_the_fence_and_rally_points_the_vehicle_accepted(mon
     refused_type.append(M.MAV_MISSION_TYPE_FENCE)
     link._do_mission([], "b.plan", Mission([], fence=fence[:0], rally=rally[:0], has_fence_rally=True))
     assert link.plan_shown == (fence, rally)  # refused: what the vehicle keeps is still drawn
+
+
+def test_the_jump_check_of_a_2000_item_mission_is_linear_not_a_second_on_the_tick():
+    """A chain of 1999 DO_JUMPs, each to the next, then a waypoint: check_jumps walked each jump's chain afresh
+    (O(n²)), 1.05 s of the core loop's time for the upload's last ACK."""
+    items = [_jump(i, i + 1, 1) for i in range(1999)] + [_wp(1999, 5)]
+    t0 = time.perf_counter()
+    ok, refused = parse_mission(items, DEFAULT_HOME)
+    assert refused is None and time.perf_counter() - t0 < 0.2
+    _, refused = parse_mission(items[:-1] + [_jump(1999, 1000, 1)], DEFAULT_HOME)  # closed into a loop: refused
+    assert refused is not None and refused.result == M.MAV_MISSION_INVALID
