@@ -162,8 +162,24 @@ def build_children(args) -> list[Child]:
         children += [Child(f"sitl{suffix}", sitl), Child(f"core{suffix}", core + zenoh)]
     if not args.no_gcs:
         children.append(Child("gcs", py + ["gcs", "--host", args.gcs_host, "--port", str(args.gcs_port),
-                                           "--select", str(sysid(args.instance))] + zenoh))
+                                           "--select", str(boot_sysid(args, 0, args.instance))] + zenoh))
     return children
+
+
+def boot_sysid(args, k: int, instance: int) -> int:
+    """The sysid vehicle k's core boots with: MAV_SYS_ID in its parameter file (docs/mavlink.md, "Identity and
+    standard parameters"), else 1 + instance; a file it cannot read is the core's to report."""
+    import json
+    from pathlib import Path
+
+    from flightproto.paths import data_dir
+
+    path = Path(_per_vehicle(str(args.params), k, args.vehicles)) if args.params else data_dir(instance) / "params.json"
+    try:
+        value = json.loads(path.read_text())["values"].get("MAV_SYS_ID")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return sysid(instance)
+    return value if isinstance(value, int) and 1 <= value <= 255 else sysid(instance)
 
 
 def _per_vehicle(path: str, k: int, n: int) -> str:
@@ -328,7 +344,7 @@ def run_up(args) -> int:
                      f"{sim_port(instance)}, speed {args.speed:g}, config {args.config}, home {home_of(k, home)}"
                      + (f", cpu {sim_cpu}" if sim_cpu is not None else ""))
         gcs_link, api_link, _ = mavlink_links(instance)
-        launcher.say(f"core{suffix}  pid {core.proc.pid}: flight core sysid {sysid(instance)}, controller "
+        launcher.say(f"core{suffix}  pid {core.proc.pid}: flight core sysid {boot_sysid(args, k, instance)}, controller "
                      f"{args.controller}" + (f", hover at {args.hover:g} m" if args.hover is not None else ", disarmed")
                      + f"; MAVLink udp {gcs_link.local} → {gcs_link.remote}, {api_link.local} → {api_link.remote}"
                      + (f", cpu {core_cpu}" if core_cpu is not None else ""))

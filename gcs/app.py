@@ -160,7 +160,9 @@ class GroundStation:
         link = self.links.get(sysid)
         if link is None:
             host = self.vehicle_hosts.get(sysid, self.vehicle_hosts.get(None, "127.0.0.1"))
-            link = self.links[sysid] = VehicleLink(sysid, host, out=self.out)
+            instance = self.feed.status(sysid).get("instance")  # its ports: MAV_SYS_ID need not be 1 + instance
+            link = self.links[sysid] = VehicleLink(sysid, host, out=self.out,
+                                                   instance=instance if isinstance(instance, int) else None)
         return link
 
     def _do(self, action) -> None:

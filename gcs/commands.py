@@ -38,9 +38,11 @@ RESULTS = {v: k.removeprefix("MAV_RESULT_") for k, v in vars(M).items() if k.sta
 
 
 class VehicleLink:
-    def __init__(self, sysid: int, host: str = "127.0.0.1", out=None):
+    def __init__(self, sysid: int, host: str = "127.0.0.1", out=None, instance: int | None = None):
+        """`instance`: the vehicle's instance (its ports), as its telemetry says it; else sysid - 1, the default
+        MAV_SYS_ID (a vehicle whose MAV_SYS_ID was changed is found by its instance: docs/mavlink.md)."""
         self.sysid = sysid
-        self.instance = sysid - 1
+        self.instance = sysid - 1 if instance is None else instance
         self.where = f"{host}:{onboard_port(self.instance)}"
         self.conn = connect(f"udpout:{self.where}", source_system=GCS_SYSID,
                             source_component=M.MAV_COMP_ID_MISSIONPLANNER)
