@@ -148,8 +148,8 @@ def test_mavproxy_connects_fetches_parameters_sets_modes_and_arms(started):
         m, detected_at, _ = proxy.expect(r"Detected vehicle (\d+):(\d+)")
         assert (int(m[1]), int(m[2])) == (1 + inst, 1)
         proxy.expect(r"Mode LOITER")
-        # MAVProxy asks for the parameters by MAVLink FTP first; the vehicle's NAK sends it straight on to the
-        # parameter list (without one it would wait ≈ 10 s for the FTP transfer to time out).
+        # MAVProxy fetches the parameters by MAVLink FTP (@PARAM/param.pck, as from PX4; "Received N parameters
+        # (ftp)": tests/compat/test_compat_mavproxy_ftp.py); `param fetch` does it again.
         m, got_at, _ = proxy.expect(r"Received (\d+) parameters")
         assert int(m[1]) == len(PARAMS)
         assert got_at - detected_at < 8.0, f"parameters {got_at - detected_at:.1f} s after detection"
