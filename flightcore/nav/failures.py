@@ -99,7 +99,7 @@ class Failures:
         """The state the simulator sent → the state the core's failed sensors let it see."""
         injected = self.injected
         if GPS in injected:
-            if self._gps_since_s is None:
+            if self._gps_since_s is None or t_s < self._gps_since_s:  # failed now, or the clock restarted
                 self._gps_since_s = t_s
             if t_s - self._gps_since_s >= DEAD_RECKONING_S:
                 self.position_lost = True
@@ -124,7 +124,7 @@ class Failures:
             names = SENSOR_FIELDS.get(unit)
             if names is not None:
                 held = self._samples_held.setdefault(unit, tuple(getattr(msg, n) for n in names))
-                for name, value in zip(names, held):
+                for name, value in zip(names, held, strict=True):
                     setattr(out, name, value)
         return out
 

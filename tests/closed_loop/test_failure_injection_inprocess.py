@@ -9,7 +9,6 @@ SYS_FAILURE_EN), src/modules/commander/failsafe/failsafe.cpp (checkModeFallback:
 
 import math
 
-import pytest
 from pymavlink.dialects.v20 import common as M
 from vehicle_harness import InProcessVehicle
 
@@ -126,12 +125,3 @@ def test_gyro_stuck_holds_the_rates_battery_off_lands():
     api.text(lambda t: t == "CMD_INJECT_FAILURE, battery off")
     api.text(lambda t: t == "battery critical (0 %): landing", timeout_s=1.0)
     assert v.commander.status.mode is Mode.AUTO_LAND
-
-
-@pytest.mark.parametrize("kind", [STUCK, M.FAILURE_TYPE_WRONG])
-def test_gps_stuck_and_wrong_are_lost_as_off_is(kind):
-    """A repeated old fix and one 1° away give the estimate nothing it can use: lost after the dead reckoning."""
-    v, api = hovering()
-    assert inject(api, GPS, kind) == ACCEPTED
-    v.run(DEAD_RECKONING_S + 0.1)
-    assert v.core.failures.position_lost and v.commander.status.mode is Mode.AUTO_LAND

@@ -7,6 +7,7 @@ from pymavlink.dialects.v20 import common as M
 
 from flightcore.io.loop import CoreLoop
 from flightcore.nav import failures as F
+from flightmath.state import MeasuredState
 from flightproto.simlink import new_mavlink
 
 
@@ -45,3 +46,37 @@ def test_the_loop_relays_a_failed_sensor_as_it_was_when_it_failed_and_the_others
     core.failures.inject(F.MAG, F.OK, 0)
     link.sensor = next(samples)
     assert face.streams.sensor() is link.sensor and not core.failures.active
+
+
+def test_gps_stuck_and_wrong_are_lost_as_off_is_after_the_dead_reckoning_and_ok_gives_the_position_back():
+    """A repeated old fix and one 1° away give the estimate nothing it can use: as off, the estimate follows the
+    simulator's state for DEAD_RECKONING_S (inertial dead reckoning), then holds its horizontal position."""
+    for kind in (F.OFF, F.STUCK, F.WRONG):
+        f = F.Failures()
+        moving = [MeasuredState(0.1 * k, 0.2 * k, 2.0 - 0.01 * k, 1.0, 2.0, 0.0, 0, 0, 0, 0, 0, 0) for k in range(200)]
+        f.inject(F.GPS, kind, 0)
+        seen, lost = [], []
+        for k, m in enumerate(moving):  # 10 s, every 50 ms
+            seen.append(f.sensed(10.0 + 0.05 * k, m))
+            lost.append(f.position_lost)
+        first_lost = lost.index(True)
+        assert abs(0.05 * first_lost - F.DEAD_RECKONING_S) < 0.06 and all(lost[first_lost:])
+        assert seen[:first_lost] == moving[:first_lost]  # dead reckoning: the state as the simulator sent it
+        last = moving[first_lost - 1]
+        assert {(m.x_m, m.y_m, m.vx_nwu_mps, m.vy_nwu_mps) for m in seen[first_lost:]} == {
+            (last.x_m, last.y_m, last.vx_nwu_mps, last.vy_nwu_mps)}  # then held
+        assert [m.z_m for m in seen] == [m.z_m for m in moving]  # the height is not the GPS's
+        f.inject(F.GPS, F.OK, 0)
+        assert not f.position_lost and not f.active
+
+
+def test_a_restarted_clock_starts_the_dead_reckoning_again():
+    f = F.Failures()
+    m = MeasuredState(1.0, 2.0, 3.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    f.inject(F.GPS, F.OFF, 0)
+    f.sensed(100.0, m)
+    f.sensed(0.0, m)  # a new simulator: time from 0
+    f.sensed(F.DEAD_RECKONING_S - 0.1, m)
+    assert not f.position_lost
+    f.sensed(F.DEAD_RECKONING_S, m)
+    assert f.position_lost

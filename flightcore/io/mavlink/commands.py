@@ -22,8 +22,7 @@ from flightcore.io.mavlink import identity
 from flightcore.io.mavlink.streams import NAMES_BY_ID
 from flightcore.nav import bounds, failures, geofence
 from flightcore.nav import orbit as orbits
-from flightcore.nav.commander import (Arm, ChangeSpeed, Disarm, Event, Orbit, Reposition, SetHome, SetMode,
-                                      Takeoff)
+from flightcore.nav.commander import Arm, ChangeSpeed, Disarm, Event, Orbit, Reposition, SetHome, SetMode, Takeoff
 from flightmath.frames import ned_to_nwu, wrap_pi, yaw_ned_to_nwu
 from flightmath.geo import Home, geodetic_to_ned
 from flightproto.modes import Mode, mode_from_px4
