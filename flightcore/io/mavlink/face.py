@@ -19,6 +19,7 @@ the links heard (a GCS heartbeat, an offboard setpoint, a command) and sends wha
     link.py        framing, who may speak, UDP; peers.py the peers each link serves
     signing.py     MAVLink 2 signing (the key: flightproto.signing), SETUP_SIGNING
     textlimit.py   the STATUSTEXT rate limit; tlog.py the .tlog, capped
+    ftp.py         MAVLink FTP, read-only; metadata.py COMPONENT_METADATA's files, parampck.py @PARAM/param.pck
 """
 
 from __future__ import annotations
