@@ -12,6 +12,7 @@ from vehicle_harness import InProcessVehicle
 
 from flightcore.io.mavlink.face import FACE_PERIOD_US
 from flightcore.io.mavlink.streams import DEFAULT_RATES_HZ, ON_REQUEST
+from flightcore.nav.offboard import MPC_THR_HOVER
 from flightmath.frames import (
     euler_nwu_to_ned,
     euler_to_matrix,
@@ -109,9 +110,10 @@ def test_each_stream_asked_for_comes_at_its_rate_with_what_the_vehicle_did(flyin
         assert m.q == pytest.approx(quat_nwu_to_ned(euler_to_quat(*rec.attitude_sp)), abs=1e-6)
         roll, pitch, _ = quat_to_euler(m.q)  # the same roll and pitch, as NED/FRD has them
         assert (roll, pitch) == pytest.approx(euler_nwu_to_ned(*rec.attitude_sp)[:2], abs=1e-5)
-        assert abs(m.thrust - rec.wrench.thrust_n / v.core.airframe.max_thrust_n) < 1e-6
-    hover = v.core.airframe.mass_kg * G / v.core.airframe.max_thrust_n  # ≈ 1 / 3.1
-    assert abs(sum(m.thrust for m, _ in got["ATTITUDE_TARGET"]) / len(got["ATTITUDE_TARGET"]) - hover) < 0.02
+        weight_n = v.core.airframe.mass_kg * v.core.airframe.gravity_mps2
+        assert abs(m.thrust - rec.wrench.thrust_n * MPC_THR_HOVER / weight_n) < 1e-6  # as SET_ATTITUDE_TARGET reads
+    # Hovering reads MPC_THR_HOVER: the thrust a client would send to hold the weight (flightcore.nav.offboard).
+    assert abs(sum(m.thrust for m, _ in got["ATTITUDE_TARGET"]) / len(got["ATTITUDE_TARGET"]) - MPC_THR_HOVER) < 0.03
     for m, rec in got["SERVO_OUTPUT_RAW"]:  # the motor commands, as PWM µs
         assert [m.servo1_raw, m.servo2_raw, m.servo3_raw, m.servo4_raw] == \
             [round(1000 + 1000 * u) for u in rec.commands] and m.servo5_raw == 0, (m, rec.commands)

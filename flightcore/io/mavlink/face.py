@@ -112,7 +112,7 @@ class MavlinkFace:
         self.on_text = None  # on_text(t_us, text, severity): every STATUSTEXT, also for the telemetry
         self.ulog = None  # flightcore.io.ulog.FlightULog: every STATUSTEXT logged ('L'), the log being written kept
         c = self.commander
-        self.streams = Streams(self.sysid, c, home, core.airframe.max_thrust_n)
+        self.streams = Streams(self.sysid, c, home, core.airframe.mass_kg * core.airframe.gravity_mps2)
         self.router = r = Router(self.sysid, self.statustext)
         self.missions = Missions(c, home, self.statustext, self.send_all, self.broadcast, clock)
         self.parameters = p = Parameters(self.sysid, params, core, self.statustext, lambda: self.signing.active)

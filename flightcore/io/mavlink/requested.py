@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as M
 
 from flightcore.control.types import Reference
+from flightcore.nav.offboard import MPC_THR_HOVER
 from flightmath.frames import (
     euler_to_matrix,
     euler_to_quat,
@@ -45,12 +46,12 @@ _ZEROS32 = [0.0] * 32
 
 
 class Requested:
-    def __init__(self, mav, origin: Home, home: Callable[[], tuple], max_thrust_n: float,
+    def __init__(self, mav, origin: Home, home: Callable[[], tuple], hover_thrust_n: float,
                  sensor: Callable[[], object] = lambda: None):
-        """`mav` builds the messages; `home()`: home as the commander has it (NWU); `max_thrust_n`: the airframe's
-        (ATTITUDE_TARGET's thrust is the share of it); `sensor()`: the latest HIL_SENSOR (pymavlink message) the
+        """`mav` builds the messages; `home()`: home as the commander has it (NWU); `hover_thrust_n`: the
+        airframe's weight m·g (ATTITUDE_TARGET's thrust scale); `sensor()`: the latest HIL_SENSOR (pymavlink message) the
         simulator sent, or None (flightcore.io.simlink.SimLink.sensor keeps it as bytes, decoded when read)."""
-        self.mav, self.origin, self.home, self.max_thrust_n, self.sensor = mav, origin, home, max_thrust_n, sensor
+        self.mav, self.origin, self.home, self.hover_thrust_n, self.sensor = mav, origin, home, hover_thrust_n, sensor
         self._vibration = [0.0, 0.0, 0.0]  # coning, gyro, accel metrics (VIBRATION's x, y, z)
         self._last_imu = None  # (gyro, accel) FRD of the sample VIBRATION last saw
         self.builders: dict[str, Callable] = {
@@ -112,14 +113,16 @@ class Requested:
     # --- from the tick's record --------------------------------------------------------------------------------
 
     def attitude_target(self, record):
-        """q from the attitude the controller asked for (attitude_sp), thrust its collective thrust over the
-        airframe's maximum (PX4: |thrust_body|, normalised); body rates only where the target is a rate target."""
+        """q from the attitude the controller asked for (attitude_sp), thrust its collective thrust normalised
+        as SET_ATTITUDE_TARGET's is read (flightcore.nav.offboard: MPC_THR_HOVER holds the weight), so a client
+        reads back the thrust it sent (PX4: |thrust_body|, hover at MPC_THR_HOVER); body rates only where the
+        target is a rate target."""
         sp = record.attitude_sp
         if sp is None:
             return None
         q = quat_nwu_to_ned(euler_to_quat(*sp))
         rates = getattr(record.reference, "body_rates_radps", None)
-        thrust = min(max(record.wrench.thrust_n / self.max_thrust_n, 0.0), 1.0)
+        thrust = min(max(record.wrench.thrust_n * MPC_THR_HOVER / self.hover_thrust_n, 0.0), 1.0)
         if rates is None:
             return self.mav.attitude_target_encode(record.t_us // 1000, RATES_IGNORED, q, 0.0, 0.0, 0.0, thrust)
         return self.mav.attitude_target_encode(record.t_us // 1000, 0, q, *flu_to_frd(rates), thrust)
