@@ -44,7 +44,8 @@ def add_parser(sub) -> None:
                    help="0 = as fast as possible, 1 = real time, N = N× real time "
                    "(default $PX4_SIM_SPEED_FACTOR, else 1)")
     s.add_argument("--config", default="realistic", help=f"one of {', '.join(CONFIG_NAMES)}")
-    s.add_argument("--disturbance", default="none", help=f"one of {', '.join(NAMED_PROFILES)}")
+    s.add_argument("--disturbance", default="none", help=f"one of {', '.join(NAMED_PROFILES)}: the start-up profile "
+                   "(the core's SIM_DIST_PROF -1; wind and profiles change in flight with SIM_WIND_*, SIM_DIST_*)")
     s.add_argument("--seed", type=int, default=0, help="seed of sensor noise and gusts")
     s.add_argument("--home", default=None, help="LAT,LON,ALT of the home point (default $PX4_HOME_LAT, $PX4_HOME_LON, "
                    "$PX4_HOME_ALT, else PX4's: Zürich)")

@@ -69,8 +69,13 @@ class SimVehicle:
         return m
 
     def raw_sensors(self):
-        """(accel_flu, gyro_flu, pressure_pa, mag_flu) of the current state."""
-        return self._raw.sample(self.state, self.thrust_n, self.airframe.mass_kg)
+        """(accel_flu, gyro_flu, pressure_pa, mag_flu) of the current state; in wind, in the air, the accelerometer
+        feels the drag of the last step too (specific force: every force but gravity)."""
+        sample = self._raw.sample(self.state, self.thrust_n, self.airframe.mass_kg)
+        if self.air.active and self.state.z_m > 0.0:
+            (ax, ay, az), (dx, dy, dz) = sample[0], self.air.accel_flu
+            sample = ((ax + dx, ay + dy, az + dz),) + sample[1:]
+        return sample
 
     # The stepping methods are straight-line code with one return: flightstack.experiment.fastloop inlines them
     # into the in-process experiment's loop.

@@ -43,7 +43,8 @@ def wind_ned(speed_mps: float, from_deg: float, dir_z_deg: float) -> tuple[float
 class Air:
     """The wind the vehicle flies in; `drag(state)` is one tick of its force on the vehicle."""
 
-    __slots__ = ("mass_kg", "h_s", "tau_s", "_decay", "_rng", "mean_nwu", "turbulence_mps", "gust_nwu", "active")
+    __slots__ = ("mass_kg", "h_s", "tau_s", "_decay", "_rng", "mean_nwu", "turbulence_mps", "gust_nwu", "active",
+                 "accel_flu")
 
     def __init__(self, mass_kg: float, h_s: float, seed: int = 0):
         self.mass_kg, self.h_s = mass_kg, h_s
@@ -54,6 +55,7 @@ class Air:
         self.turbulence_mps = 0.0
         self.gust_nwu = (0.0, 0.0, 0.0)
         self.active = False
+        self.accel_flu = (0.0, 0.0, 0.0)  # the drag's acceleration over the last step (what an accelerometer feels)
 
     @property
     def drag_n_per_mps(self) -> float:
@@ -82,9 +84,11 @@ class Air:
         """One tick of drag on the velocity relative to the air, exact for the air held over the step."""
         ax, ay, az = rotate_transposed(euler_to_matrix(s.roll_rad, s.pitch_rad, s.yaw_rad),
                                        self.velocity_nwu(s.z_m > 0.0))
-        k = self._decay
-        return s._replace(vx_flu_mps=ax + (s.vx_flu_mps - ax) * k, vy_flu_mps=ay + (s.vy_flu_mps - ay) * k,
-                          vz_flu_mps=az + (s.vz_flu_mps - az) * k)
+        k, u, v, w = self._decay, s.vx_flu_mps, s.vy_flu_mps, s.vz_flu_mps
+        u1, v1, w1 = ax + (u - ax) * k, ay + (v - ay) * k, az + (w - az) * k
+        inv_h = 1.0 / self.h_s
+        self.accel_flu = ((u1 - u) * inv_h, (v1 - v) * inv_h, (w1 - w) * inv_h)
+        return s._replace(vx_flu_mps=u1, vy_flu_mps=v1, vz_flu_mps=w1)
 
     def stepper(self, rk4):
         """`rk4` (dynamics.make_stepper's step) followed by this tick's drag: what a vehicle in wind steps with."""

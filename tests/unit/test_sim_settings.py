@@ -237,3 +237,15 @@ def test_no_wind_is_the_papers_model_exactly_and_a_wind_set_back_to_zero_restore
     peer.handle(mav, set_msg("SIM_WIND_SPD", 2.0))
     peer.handle(mav, set_msg("SIM_WIND_SPD", 0.0))
     assert v._step is v._rk4 and not v.air.active
+
+
+def test_in_wind_the_accelerometer_feels_the_drag():
+    v, twin = hovering(), hovering()
+    peer = SettingsPeer(v)
+    mav = new_mavlink(SIM_SYSTEM, 51)
+    peer.handle(mav, handshake())
+    peer.handle(mav, set_msg("SIM_WIND_SPD", 5.0))  # from the south: the air pushes the level vehicle north (+x)
+    u = hover_commands(v)
+    v.step(u), twin.step(u)
+    dx = v.raw_sensors()[0][0] - twin.raw_sensors()[0][0]
+    assert dx == pytest.approx(5.0 / v.air.tau_s, rel=0.01)  # ≈ K_DV·5 m/s / m
