@@ -49,8 +49,9 @@ class Requested:
     def __init__(self, mav, origin: Home, home: Callable[[], tuple], hover_thrust_n: float,
                  sensor: Callable[[], object] = lambda: None):
         """`mav` builds the messages; `home()`: home as the commander has it (NWU); `hover_thrust_n`: the
-        airframe's weight m·g (ATTITUDE_TARGET's thrust scale); `sensor()`: the latest HIL_SENSOR (pymavlink message) the
-        simulator sent, or None (flightcore.io.simlink.SimLink.sensor keeps it as bytes, decoded when read)."""
+        airframe's weight m·g (ATTITUDE_TARGET's thrust scale); `sensor()`: the latest HIL_SENSOR (pymavlink
+        message) the simulator sent, or None (flightcore.io.simlink.SimLink.sensor keeps it as bytes, decoded
+        when read)."""
         self.mav, self.origin, self.home, self.hover_thrust_n, self.sensor = mav, origin, home, hover_thrust_n, sensor
         self._vibration = [0.0, 0.0, 0.0]  # coning, gyro, accel metrics (VIBRATION's x, y, z)
         self._last_imu = None  # (gyro, accel) FRD of the sample VIBRATION last saw

@@ -76,7 +76,8 @@ def _default_us(name: str) -> int:
 class Streams:
     def __init__(self, sysid: int, commander, origin: Home, hover_thrust_n: float = math.inf):
         """`origin`: the geodetic point of the local frame's (0, 0, 0); `commander`: mode, home, battery,
-        mission and failsafes come from it; `hover_thrust_n`: the airframe's weight m·g (ATTITUDE_TARGET's thrust scale).
+        mission and failsafes come from it; `hover_thrust_n`: the airframe's weight m·g (ATTITUDE_TARGET's thrust
+        scale).
         `sensor` (set by whoever has the simulator's link): a callable → the latest HIL_SENSOR, or None."""
         self.sysid, self.commander, self.origin = sysid, commander, origin
         self.mav = new_mavlink(sysid, 1)  # builds messages; each link packs and numbers them itself
