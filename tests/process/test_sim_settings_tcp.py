@@ -1,7 +1,8 @@
 """The live settings over the real lockstep TCP link, both ends in this process (no child process: the simulator's
-LockstepServer on a thread, the core's SimLink answering its ticks here): the connect's version handshake, and a
+LockstepServer on a thread, the core's SimLink answering its ticks here): the connect's version handshake, a
 setting changed after the answer to tick k reaching the simulator in the stream and applied from step k + 1 on —
-the step the core asked it for, whatever way the bytes were cut."""
+the step the core asked it for, whatever way the bytes were cut — and a restarted simulator handed the current wind
+at the reconnect."""
 
 import threading
 
@@ -82,4 +83,23 @@ def test_a_setting_sent_after_answering_tick_k_is_applied_by_the_simulator_from_
     applied_at_s = float(line.split("from t = ")[1].split(" s")[0])
     assert applied_at_s == pytest.approx((k + 1000) / 1e6)  # after step k: step k + 1 is the first in wind
     assert srv.counters.settings == 8 and srv.counters.other_messages == 0 and not said
+
+    # A restarted simulator: the core's next connect hands it the current wind before the first answer.
+    srv.stop()
+    wait_for(lambda: srv._closed, IO_S, "the first simulator's stop")
     link.close()
+    again = LockstepServer(SimVehicle(Airframe(), plant_config("paper"), DisturbanceProfile(),
+                                      initial_state=hover_state(5.0)), srv.instance, speed=0.0, out=out)
+    again.listen()
+    thread = threading.Thread(target=again.run, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: link.connect(1.0), IO_S, "the connect to the restarted simulator")
+        answered.clear()
+        serve(lambda: "SIM_WIND_SPD" in link.settings.confirmed)
+        assert again.vehicle.air.active and again.settings.values["SIM_WIND_SPD"] == 3.0 and again.settings.applied == 1
+        assert answered[0] == 0  # the wind was in force before the new simulator's first step
+    finally:
+        link.close()
+        again.stop()
+        thread.join(IO_S)
