@@ -468,7 +468,7 @@ class Commander:
             manual_silent_s=self._manual_silent_s(),
             manual_excepted=self._sticks_heard_s is not None and failsafes.manual_loss_excepted(
                 st.mode, self.settings.rc_loss_except),
-            outside_fence=outside, position_lost=self.failures.position_lost)
+            outside_fence=outside, position_lost=self.failures.position_lost, position_mode=st.mode is Mode.POSCTL)
         self.failsafes, outcomes = failsafes.evaluate(facts, self.settings, self.failsafes)
         for o in outcomes:
             if o.ends_offboard:

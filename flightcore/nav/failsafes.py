@@ -24,7 +24,8 @@ The rows (the code below is the table; this is how it reads):
   numbers it (2 hold, 3 return, 5 land; 4 terminate lands here; 1 warning only announces; 0 none says nothing, as
   PX4's failsafe, but the breach still shows in SYS_STATUS); again once back inside.
 - position lost: the estimate has no horizontal position (an injected GPS failure, flightcore.nav.failures), in
-  flight → land (PX4's mode fallback ends in Descend, shown as AUTO.LAND); again after "local position regained".
+  flight → land (PX4's mode fallback ends in Descend, shown as AUTO.LAND); in POSCTL, COM_POSCTL_NAVL 0 (default)
+  → ALTCTL instead (PX4's FallbackAltCtrl), 1 → land; again after "local position regained".
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from flightproto.modes import Mode
 from flightproto.statustext import Severity
 
 HOLD, RETURN, LAND = Mode.AUTO_LOITER, Mode.AUTO_RTL, Mode.AUTO_LAND
-VERBS = {HOLD: "holding", RETURN: "returning", LAND: "landing"}
+VERBS = {HOLD: "holding", RETURN: "returning", LAND: "landing", Mode.ALTCTL: "altitude mode"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,6 +58,7 @@ class Facts:
     manual_excepted: bool = False  # the mode flown is one COM_RCL_EXCEPT excepts from the manual control loss
     outside_fence: bool = False  # outside the uploaded fence (flightcore.nav.geofence.breached)
     position_lost: bool = False  # the estimate has no horizontal position (an injected GPS failure)
+    position_mode: bool = False  # flying POSCTL (the sticks' position mode)
 
 
 class Idle(Enum):
@@ -123,6 +125,10 @@ FAILSAFES: tuple[Failsafe, ...] = (
              lambda f: f.offboard_mode, Idle.SILENT, Clear.WHEN_CONDITION_CLEARS, ends_offboard=True),
     # PX4's mode fallback (failsafe.cpp checkModeFallback): a mode that needs a position cannot run → RTL → Land →
     # Descend, which PX4 reports as AUTO.LAND; flown here as AUTO.LAND on the held position. No parameter picks it.
+    # In POSCTL, COM_POSCTL_NAVL picks: 0 (PX4's default) altitude mode, the sticks fly on; 1 land (the next row).
+    Failsafe("position lost in POSCTL", lambda f, s: f.position_lost and f.position_mode, "COM_POSCTL_NAVL",
+             {0: Mode.ALTCTL, 1: LAND}, "no local position: failsafe, ", _flying, Idle.WAIT,
+             Clear.WHEN_CONDITION_CLEARS, also_latches=("position lost",)),
     Failsafe("position lost", lambda f, s: f.position_lost, None, {}, "no local position: failsafe, ", _flying,
              Idle.WAIT, Clear.WHEN_CONDITION_CLEARS, fixed=LAND, recovered="local position regained"),
     Failsafe("geofence", _outside, "GF_ACTION", {2: HOLD, 3: RETURN, 4: LAND, 5: LAND}, "geofence breached: ",

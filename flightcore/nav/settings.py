@@ -38,6 +38,7 @@ class FlightSettings:
     battery_critical: float = _param("BAT_CRIT_THR", 0.07)
     battery_drain_s: float = _param("SIM_BAT_DRAIN", 600.0)  # the simulated battery, drained at hover
     failure_injection: int = _param("SYS_FAILURE_EN", 0)  # 1: MAV_CMD_INJECT_FAILURE accepted (nav.failures)
+    posctl_nav_loss: int = _param("COM_POSCTL_NAVL", 0)  # position lost in POSCTL: 0 ALTCTL, 1 land
     # Orbit (flightcore.nav.orbit): PX4's FlightTaskOrbit parameters.
     orbit_radius_max_m: float = _param("MC_ORBIT_RAD_MAX", 1000.0)
     orbit_yaw_mode: int = _param("MC_ORBIT_YAW_MOD", 0)  # ORBIT_YAW_BEHAVIOUR when the command leaves it

@@ -184,6 +184,7 @@ def _declare(g: GainSet) -> tuple[ParamDef, ...]:
         _real("SIM_BAT_DRAIN", 600.0, 5.0, 86400.0, "s", "simulated battery: seconds to drain at hover"),
         _real("BAT_CRIT_THR", 0.07, 0.02, 0.4, "", "battery share that triggers the critical landing"),
         _int("SYS_FAILURE_EN", 0, 0, 1, "failure injection: 1 accepts MAV_CMD_INJECT_FAILURE (0: DENIED)"),
+        _int("COM_POSCTL_NAVL", 0, 0, 1, "position lost in POSCTL: 0 altitude mode (ALTCTL), 1 land"),
         # Orbit (DO_ORBIT, mode ORBIT: flightcore.nav.orbit); PX4's flight_task_orbit_params.yaml.
         _real("MC_ORBIT_RAD_MAX", 1000.0, 1.0, 10000.0, "m", "largest orbit radius"),
         _int("MC_ORBIT_YAW_MOD", 0, 0, 4, "orbit yaw when DO_ORBIT leaves it: 0 front to the centre, 1 initial "

@@ -125,3 +125,26 @@ def test_gyro_stuck_holds_the_rates_battery_off_lands():
     api.text(lambda t: t == "CMD_INJECT_FAILURE, battery off")
     api.text(lambda t: t == "battery critical (0 %): landing", timeout_s=1.0)
     assert v.commander.status.mode is Mode.AUTO_LAND
+
+
+def test_gps_off_in_posctl_falls_back_to_altitude_mode_as_com_posctl_navl_0_says():
+    """PX4's FallbackAltCtrl (failsafe.cpp, COM_POSCTL_NAVL 0, its default): the sticks fly on in ALTCTL."""
+    v, api = hovering()
+    centre = (0, 0, 500, 0)
+
+    def sticks(seconds):
+        for _ in range(int(seconds * 20)):
+            api.mav.manual_control_send(v.sysid, *centre, 0)
+            v.run(0.05)
+
+    sticks(0.3)
+    assert api.command(M.MAV_CMD_DO_SET_MODE, 1, 3, 0).result == ACCEPTED  # POSCTL
+    sticks(0.3)
+    assert inject(api, GPS, OFF) == ACCEPTED
+    sticks(DEAD_RECKONING_S + 0.2)
+    assert v.commander.status.mode is Mode.ALTCTL and v.commander.status.armed
+    assert "no local position: failsafe, altitude mode" in v.said
+    assert not any("landing" in t for t in v.said)  # the general row is latched with it: no landing
+    assert inject(api, GPS, OK) == ACCEPTED
+    sticks(0.2)
+    assert "local position regained" in v.said
