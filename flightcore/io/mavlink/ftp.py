@@ -53,7 +53,9 @@ PAYLOAD_LEN = 251
 MAX_DATA = PAYLOAD_LEN - HEADER.size  # 239
 MAX_SESSIONS = 3  # PX4's kMaxSessions
 SESSION_IDLE_S = 30.0  # PX4 closes every session after 30 s without a request
-BURST_FRAMES_PER_SERVICE = 8  # ≈ 25 µs each: well inside a service's share of the link budget
+# ≈ 40 µs each (read, encode, pack, send): 4 a service keep a burst at ≈ 160 µs of the 600 µs a service may take, so
+# a tick with a burst stays under 1 ms on a busy host (8 made overruns there); ≈ 240 kB/s at --speed 1.
+BURST_FRAMES_PER_SERVICE = 4
 BURST_CHUNK_BYTES = 35000  # PX4's burst chunk ("determined empirical")
 CRC_SLICE_BYTES = 1 << 18  # a CRC's work per service (≈ 0.1 ms)
 MAV_LOG = "@MAV_LOG"
@@ -161,7 +163,7 @@ class FtpServer:
             return self._open(link, sender, header, _path(data))
         if opcode == READ:
             s = self._need(session)
-            out = s.read(header[4], header[3] or MAX_DATA) if header[4] < s.size else b""
+            out = s.read(header[4], min(header[3] or MAX_DATA, s.size - header[4])) if header[4] < s.size else b""
             if not out:
                 raise _Refused(ERR_EOF)
             return out
@@ -383,7 +385,8 @@ class FtpServer:
                 return
 
     def _burst_frame(self, s: _Session, last: bool) -> None:
-        data = s.read(s.stream_offset, s.stream_size) if s.stream_offset < s.size else b""
+        left = s.size - s.stream_offset  # the size told at the open, though the file (a log) grows
+        data = s.read(s.stream_offset, min(s.stream_size, left)) if left > 0 else b""
         header = [(s.stream_seq - 1) % 65536, s.id, BURST, 0, s.stream_offset]
         s.stream_seq = (s.stream_seq + 1) % 65536
         if not data:  # the end of the file ends the burst (PX4: NAK EOF, burst_complete)
