@@ -35,7 +35,7 @@ class SimVehicle:
 
     __slots__ = ("airframe", "config", "dt_us", "_h", "t_us", "state", "_step", "_dist", "_rotor_consts", "_direct",
                  "rotors", "_noise", "_raw", "thrust_n", "wrench", "rotor_speeds_radps", "seed", "disturbance", "air",
-                 "_rk4")
+                 "_rk4", "_sample")
 
     def __init__(self, airframe: Airframe, config: PlantConfig, disturbance: DisturbanceProfile, seed: int = 0,
                  dt_us: int = 1000, initial_state: PlantState = ON_GROUND):
@@ -57,6 +57,7 @@ class SimVehicle:
         self._noise = None if noise is None or noise.is_zero else StateNoise(noise, np.random.default_rng(seed))
         raw_spec = ImuSpec() if self._noise is not None else ImuSpec(0.0, 0.0, 0.0, 0.0)
         self._raw = RawSensors(raw_spec, np.random.default_rng([seed, 1]), airframe.gravity_mps2)
+        self._sample = self._raw.sample  # in wind: with the drag the accelerometer feels (set_wind)
         self.thrust_n = 0.0
         self.wrench = (0.0, 0.0, 0.0, 0.0)  # what acted over the last step
         self.rotor_speeds_radps = self.rotors.speeds_radps
@@ -71,11 +72,7 @@ class SimVehicle:
     def raw_sensors(self):
         """(accel_flu, gyro_flu, pressure_pa, mag_flu) of the current state; in wind, in the air, the accelerometer
         feels the drag of the last step too (specific force: every force but gravity)."""
-        sample = self._raw.sample(self.state, self.thrust_n, self.airframe.mass_kg)
-        if self.air.active and self.state.z_m > 0.0:
-            (ax, ay, az), (dx, dy, dz) = sample[0], self.air.accel_flu
-            sample = ((ax + dx, ay + dy, az + dz),) + sample[1:]
-        return sample
+        return self._sample(self.state, self.thrust_n, self.airframe.mass_kg)
 
     # The stepping methods are straight-line code with one return: flightstack.experiment.fastloop inlines them
     # into the in-process experiment's loop.
@@ -127,6 +124,7 @@ def set_wind(vehicle: SimVehicle, speed_mps: float, from_deg: float, dir_z_deg: 
     air = vehicle.air
     air.set(speed_mps, from_deg, dir_z_deg, turbulence_mps)
     vehicle._step = air.stepper(vehicle._rk4) if air.active else vehicle._rk4
+    vehicle._sample = air.sampler(vehicle._raw.sample) if air.active else vehicle._raw.sample
 
 
 def set_disturbance(vehicle: SimVehicle, profile: DisturbanceProfile) -> None:

@@ -98,3 +98,15 @@ class Air:
             return drag(rk4(s, t, h, thrust, tau_x, tau_y, tau_z, w_g, disturbance))
 
         return step_in_air
+
+    def sampler(self, sample):
+        """`sample` (sitl.model.sensors.RawSensors.sample) with the last step's drag in the accelerometer, in the
+        air (on the ground the ground's reaction is what it feels)."""
+        def sample_in_air(state, thrust_n, mass_kg):
+            out = sample(state, thrust_n, mass_kg)
+            if state.z_m <= 0.0:
+                return out
+            (ax, ay, az), (dx, dy, dz) = out[0], self.accel_flu
+            return ((ax + dx, ay + dy, az + dz), *out[1:])
+
+        return sample_in_air

@@ -236,7 +236,7 @@ def test_no_wind_is_the_papers_model_exactly_and_a_wind_set_back_to_zero_restore
     assert v.state == twin.state
     peer.handle(mav, set_msg("SIM_WIND_SPD", 2.0))
     peer.handle(mav, set_msg("SIM_WIND_SPD", 0.0))
-    assert v._step is v._rk4 and not v.air.active
+    assert v._step is v._rk4 and v._sample == v._raw.sample and not v.air.active  # nothing left per step
 
 
 def test_in_wind_the_accelerometer_feels_the_drag():
