@@ -26,8 +26,10 @@ the per-tick messages is touched, and nothing is sent while no setting changes (
   link version 1 (older than settings): it counts the PARAM_SETs as other messages and ignores them; the core
   says so when a setting is changed.
 - A setting is read by the simulator between ticks, while it waits for the answer to the tick it sent, and applied
-  at once, so the step that follows (the next tick) integrates with it. A value outside the table's range, not
-  finite, or of an unknown name is refused: the PARAM_VALUE answers the value still in force.
+  in the stream's order: before the step of an answer it precedes, after the step of one it follows. The core sends
+  a setting after answering the tick in which it was set (a PARAM_SET is handled between ticks), so a setting set
+  in tick k is in force from step k + 1, however the bytes were cut. A value outside the table's range, not finite,
+  or of an unknown name is refused: the PARAM_VALUE answers the value still in force.
 - The core refuses such values before anything is sent (its parameter store's usual refusal, PARAM_VALUE and
   STATUSTEXT to the client that asked), so they reach the wire only from a broken or hostile peer.
 Why PARAM_SET: it is the standard message whose meaning is exactly "set this named value on that component",
