@@ -4,7 +4,8 @@ vehicle (failure_impl.cpp: 0 → Result DISABLED without sending anything), so t
 PX4's CI sets it before its failure tests (the DENIED a client gets while it is 0 is tested with pymavlink,
 tests/closed_loop/test_failure_injection_inprocess.py). `failure.inject` sends MAV_CMD_INJECT_FAILURE: a unit PX4's
 simulator does not fail is UNSUPPORTED; GPS off in Hold loses the position after the dead reckoning and the vehicle
-lands (PX4's Descend, AUTO.LAND to MAVSDK) and disarms; GPS ok recovers."""
+lands (PX4's Descend, AUTO.LAND to MAVSDK); GPS ok recovers (the landing to the ground and the disarm are timed in
+tests/closed_loop/test_failure_injection_inprocess.py, on simulated time)."""
 
 import json
 import os
@@ -36,8 +37,6 @@ async def failure(drone, instance):
     out("injected")
     await first(drone.telemetry.flight_mode(), lambda m: m == FlightMode.LAND, 10, "flight mode LAND")
     out("landing")
-    await first(drone.telemetry.armed(), lambda a: not a, 20, "disarmed")
-    out("disarmed")
     await drone.failure.inject(FailureUnit.SENSOR_GPS, FailureType.OK, 0)
     out("recovered")
 
@@ -73,7 +72,7 @@ def run(tmp_path, instance: int, vehicle, timeout: float) -> dict:
     return steps | {"_report": report}
 
 
-def test_mavsdk_failure_inject_unsupported_gps_off_lands_and_ok(spawn, tmp_path):
+def test_mavsdk_failure_inject_unsupported_gps_off_lands_ok(spawn, tmp_path):
     (tmp_path / "params.json").write_text(json.dumps({"format": "flightstack-params-1",
                                                       "values": {"SYS_FAILURE_EN": 1}}))
     inst, vehicle = start_vehicle(spawn, tmp_path, CLIENT_PACED_SPEED)
