@@ -59,7 +59,7 @@ class Failures:
     """The failures injected now. Changed only between ticks (the MAVLink face's command handler)."""
 
     def __init__(self):
-        self.injected: dict[int, int] = {}  # unit → failure type (a motor's: MOTOR_BASE + n)
+        self.injected: dict[int, int] = {}  # sensor or battery unit → its failure type (motors: motors_off)
         self.motors_off: frozenset[int] = frozenset()  # 0-based channels whose command is forced to 0
         self.active = False  # anything injected: the tick's one test
         self.position_lost = False  # the estimate has lost its horizontal position (GPS, after dead reckoning)
@@ -74,23 +74,25 @@ class Failures:
         name = UNIT_NAMES[unit]
         if unit == MOTOR:
             chosen = range(MOTORS) if instance == 0 else (instance - 1,)
-            off = set(self.motors_off)
-            off.difference_update(chosen) if kind == OK else off.update(chosen)
-            self.motors_off = frozenset(off)
+            if kind == OK:
+                self.motors_off = self.motors_off.difference(chosen)
+            else:
+                self.motors_off = self.motors_off.union(chosen)
             which = "motors" if instance == 0 else f"motor {instance}"
         else:
+            newly = unit not in self.injected  # a change of type (stuck → off) keeps what was held and when
             if kind == OK:
                 self.injected.pop(unit, None)
             else:
                 self.injected[unit] = kind
             which = name
-        if unit == GPS:
-            self._gps_since_s = None  # set at the next tick: the time it failed
-            if kind == OK:
-                self.position_lost = False
-        if unit == GYRO:
-            self._rates_held = None
-        self._samples_held.pop(unit, None)
+            if kind == OK or newly:
+                self._samples_held.pop(unit, None)
+                if unit == GPS:
+                    self._gps_since_s = None  # set at the next tick: the time it failed
+                    self.position_lost = False
+                elif unit == GYRO:
+                    self._rates_held = None
         self.battery_off = self.injected.get(BATTERY) == OFF
         self.active = bool(self.injected or self.motors_off)
         return f"CMD_INJECT_FAILURE, {which} {TYPE_NAMES[kind]}"

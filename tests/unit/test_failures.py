@@ -80,3 +80,19 @@ def test_a_restarted_clock_starts_the_dead_reckoning_again():
     assert not f.position_lost
     f.sensed(F.DEAD_RECKONING_S, m)
     assert f.position_lost
+
+
+def test_a_new_type_of_a_failed_gps_keeps_the_position_lost_and_motors_ok_one_by_one():
+    f = F.Failures()
+    m = MeasuredState(1.0, 2.0, 3.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    f.inject(F.GPS, F.STUCK, 0)
+    f.sensed(0.0, m)
+    f.sensed(F.DEAD_RECKONING_S, m)
+    assert f.position_lost
+    f.inject(F.GPS, F.OFF, 0)  # still no GPS: still lost, the same position held
+    moved = m._replace(x_m=50.0)
+    assert f.sensed(F.DEAD_RECKONING_S + 0.02, moved).x_m == 1.0 and f.position_lost
+    assert f.inject(F.MOTOR, F.OFF, 0) == "CMD_INJECT_FAILURE, motors off" and f.motors_off == {0, 1, 2, 3}
+    assert f.inject(F.MOTOR, F.OK, 3) == "CMD_INJECT_FAILURE, motor 3 ok"
+    assert f.rotor_commands((0.5, 0.5, 0.5, 0.5)) == (0.0, 0.0, 0.5, 0.0)
+    assert f.describe() == "GPS off, motor 1 off, motor 2 off, motor 4 off"
