@@ -33,6 +33,7 @@ POSE_FILTER_RESET_S = 1.5  # TARGET_ESTIMATOR_TIMEOUT_US: a gap this long restar
 COURSE_MIN_SPEED_MPS = 1.0  # TARGET_VELOCITY_DEADZONE_FOR_ORIENTATION_TRACKING
 ALT_ACCEPTANCE_M = 3.0  # ALT_ACCEPTANCE_THRESHOLD
 YAW_MIN_DISTANCE_M = 1.0  # MINIMUM_DISTANCE_TO_TARGET_FOR_YAW_CONTROL
+YAW_RATE_MAX = 0.8  # rad/s, as the mission's ROI turn (MPC_YAWRAUTO_MAX-like)
 
 
 class TargetFix(NamedTuple):
@@ -151,9 +152,15 @@ class FollowTarget:
             z_sp, vz = self.home_z + fs.height_m, 0.0
         if abs(z_sp - here[2]) >= ALT_ACCEPTANCE_M:  # climb (or sink) to the follow height first
             x, y, vx, vy, vz = here[0], here[1], 0.0, 0.0, 0.0
+        yaw_rate = 0.0
         if math.hypot(tp[0] - here[0], tp[1] - here[1]) > YAW_MIN_DISTANCE_M:
-            self.yaw = math.atan2(tp[1] - here[1], tp[0] - here[0])
-        self.last = StickPoint(t, x, y, z_sp, vx, vy, vz, 0.0, 0.0, 0.0, self.yaw, 0.0)
+            # Turned toward the target at no more than YAW_RATE_MAX, its rate fed forward: a bearing stepped by up to
+            # 180° (the target turning back) let NTSMC's yaw lag past 90°, where its tilt (formed in the reference's
+            # yaw frame) pushes the wrong way: it flew off at 60 m/s. PX4's attitude control puts tilt before yaw.
+            err = wrap_pi(math.atan2(tp[1] - here[1], tp[0] - here[0]) - self.yaw)
+            step = max(-YAW_RATE_MAX * dt, min(YAW_RATE_MAX * dt, err))
+            self.yaw, yaw_rate = wrap_pi(self.yaw + step), step / dt
+        self.last = StickPoint(t, x, y, z_sp, vx, vy, vz, 0.0, 0.0, 0.0, self.yaw, yaw_rate)
         return self.last
 
 
