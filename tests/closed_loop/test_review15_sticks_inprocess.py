@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 from pymavlink.dialects.v20 import common as M
-from test_sticks_follow_inprocess import here, sticks
+from test_sticks_follow_inprocess import airborne, here, sticks
 from vehicle_harness import InProcessVehicle
+
+from flightmath.geo import ned_to_geodetic
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED
 
@@ -32,11 +36,6 @@ def test_follow_me_swings_round_a_target_that_turns_back_without_flying_off():
     """A target walking north at 2 m/s turns back: its bearing from the vehicle steps by up to 180°. Stepped into the
     reference, NTSMC's yaw lagged past 90° and its tilt (formed in the reference's yaw frame) pushed the wrong way:
     the vehicle flew off to 360 m at 62 m/s. The follow yaw now turns at no more than 0.8 rad/s."""
-    import math
-
-    from flightmath.geo import ned_to_geodetic
-    from test_sticks_follow_inprocess import airborne
-
     v, api = airborne()
     assert api.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 8).result == ACCEPTED  # AUTO.FOLLOW_TARGET
     t, north, worst_m, fastest = 0.0, 10.0, 0.0, 0.0
