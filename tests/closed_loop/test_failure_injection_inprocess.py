@@ -98,7 +98,8 @@ def test_gps_off_in_hold_loses_the_position_and_lands_as_px4_descends():
     assert not v.core.failures.active
 
 
-def test_motor_off_is_a_zero_command_on_the_wire_and_ok_gives_it_back():
+def test_motor_off_is_a_zero_command_on_the_wire_gyro_stuck_holds_the_rates_battery_off_lands():
+    """In one hover, each failure injected and recovered in turn."""
     v, api = hovering()
     assert inject(api, MOTOR, OFF, 1) == ACCEPTED  # PX4 counts motors from 1: HIL_ACTUATOR_CONTROLS channel 1
     api.text(lambda t: t == "CMD_INJECT_FAILURE, motor 1 off")
@@ -108,10 +109,8 @@ def test_motor_off_is_a_zero_command_on_the_wire_and_ok_gives_it_back():
     api.text(lambda t: t == "CMD_INJECT_FAILURE, motors ok")
     v.run(0.05)
     assert v.record.commands[0] > 0.0 and not v.core.failures.active
-
-
-def test_gyro_stuck_holds_the_rates_battery_off_lands():
-    v, api = hovering()
+    v.run(0.5)  # steady again
+    # gyro stuck: the rates the core sees stay put, whatever the vehicle does
     assert inject(api, GYRO, STUCK) == ACCEPTED
     api.text(lambda t: t == "CMD_INJECT_FAILURE, gyro stuck")
     rates = {(v.record.measured.p_radps, v.record.measured.q_radps) for _ in range(50) if v.tick() is None}
