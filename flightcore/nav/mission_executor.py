@@ -94,6 +94,16 @@ class MissionExecutor:
     def set_current(self, seq: int) -> bool:
         if not 0 <= seq < len(self.items):
             return False
+        jumps = dict(self._jumps)
+        for _ in range(MAX_JUMP_ITERATION):  # onto a DO_JUMP: taken now, as PX4's goToItem (getNonJumpItem) takes it
+            item = self.items[seq] if seq < len(self.items) else None
+            if item is None or item.kind != "jump":
+                break
+            done = jumps.get(seq, 0)
+            jumps[seq], seq = (done + 1, item.jump_to) if done < item.repeat else (done, seq + 1)
+        if seq >= len(self.items) or self.items[seq].kind == "jump":
+            return False  # PX4: no item after the jumps (or too many in a row): refused
+        self._jumps = jumps
         self.current, self.complete, self._phase, self.landing, self._entry = seq, False, None, False, None
         self._roi_blend = None  # the ROI turn begins again from the heading flown then
         return True

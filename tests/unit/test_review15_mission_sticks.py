@@ -214,3 +214,16 @@ def test_the_jump_check_of_a_2000_item_mission_is_linear_not_a_second_on_the_tic
     assert refused is None and time.perf_counter() - t0 < 0.2
     _, refused = parse_mission(items[:-1] + [_jump(1999, 1000, 1)], DEFAULT_HOME)  # closed into a loop: refused
     assert refused is not None and refused.result == M.MAV_MISSION_INVALID
+
+
+def test_mission_set_current_onto_a_do_jump_lands_on_its_target_as_px4s_go_to_item():
+    """MISSION_SET_CURRENT onto a DO_JUMP left `current` (and MISSION_CURRENT) on the jump, which PX4 never shows:
+    PX4's goToItem takes the jump (its counter counts) and goes to its target."""
+    ok, _ = parse_mission([_wp(0, 5), _wp(1, 10), _jump(2, 0, 1), _wp(3, 15)], DEFAULT_HOME)
+    ex = MissionExecutor()
+    ex.load(ok)
+    assert ex.set_current(2) and ex.current == 0 and ex._jumps == {2: 1}
+    assert ex.set_current(2) and ex.current == 3  # spent: on past it
+    ok, _ = parse_mission([_wp(0, 5), _jump(1, 0, 0)], DEFAULT_HOME)
+    ex.load(ok)
+    assert not ex.set_current(1) and ex.current == 0  # nothing after it: refused, nothing changed
