@@ -150,6 +150,9 @@ def test_shell_commands(flying):
     out = shell(c, "commander disarm\n")  # in the air: the commander's own refusal, said in the shell
     assert "Command 'commander' failed" in out and v.commander.status.armed
     assert shell(c, "status\n", flags=0) == ""  # no RESPOND: the command runs, nothing comes back, session ends
+    line = "param show MIS_TAKEOFF_ALT" + " " * 60 + "\n"  # as MAVSDK sends a long line: pieces without RESPOND
+    shell(c, line[:70], flags=0)
+    assert "x + MIS_TAKEOFF_ALT [" in shell(c, line[70:])
 
 
 def test_shell_refuses_a_10000_character_line_and_flies_on(flying):

@@ -109,7 +109,10 @@ class Shell:
         data = bytes(msg.data[:min(max(msg.count, 0), DATA_LEN)])
         self._feed(s, data)
         if not msg.flags & M.SERIAL_CONTROL_FLAG_RESPOND:  # PX4: no response asked, the shell is no longer used
-            del self.sessions[link]
+            if s.line:  # but a piece of a longer line (MAVSDK sends them so) waits for the rest, unanswered
+                s.out.clear()
+            else:
+                del self.sessions[link]
 
     def service(self) -> None:
         """Between ticks: the next few pieces of every session's output."""
