@@ -1,23 +1,81 @@
-"""MAVLink FTP with the real MAVProxy against a real vehicle (`flightstack up`, tests/compat/compat_vehicle.py):
-MAVProxy's param module fetches `@PARAM/param.pck?withdefaults=1` by FTP when the vehicle offers it (as it does
-from PX4, which serves the file: src/modules/mavlink/mavlink_ftp_param.cpp), and its ftp module lists, gets and
-checks the CRC of the served files; a path out of the served tree is refused. How MAVProxy is run:
-tests/compat/test_compat_mavproxy.py."""
+"""MAVLink FTP with the real MAVProxy, then MAVSDK-Python's ftp plugin, against one real vehicle (`flightstack up`,
+tests/compat/compat_vehicle.py): MAVProxy's param module fetches `@PARAM/param.pck?withdefaults=1` by FTP when the
+vehicle offers it (as it does from PX4, which serves the file: src/modules/mavlink/mavlink_ftp_param.cpp), and its
+ftp module lists, gets and checks the CRC of the served files; MAVSDK lists, downloads (plain and burst) and
+compares CRCs; a path out of the served tree is refused to both. How MAVProxy is run:
+tests/compat/test_compat_mavproxy.py; MAVSDK: tests/compat/test_compat_mavsdk.py."""
 
 import json
 import lzma
+import os
 import re
+import signal
+import subprocess
+import sys
 import time
 import zlib
 
 from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
 from test_compat_mavproxy import MavProxy
+from test_compat_mavsdk import SCRIPT
 
 from flightcore.params.store import BY_NAME, PARAMS
 
+SCENARIO = r'''
+async def ftp(drone, instance):
+    d = os.environ["DOWNLOAD_DIR"]
+    listed = await drone.ftp.list_directory("/etc/extras")
+    out("listed", entries=[(e.name, str(e.entry_type), e.size_bytes) for e in listed.entries])
+    async for _ in drone.ftp.download("etc/extras/parameters.json.xz", d, False):
+        pass
+    out("identical", same=await drone.ftp.are_files_identical(os.path.join(d, "parameters.json.xz"),
+                                                              "etc/extras/parameters.json.xz"))
+    async for _ in drone.ftp.download("@PARAM/param.pck", d, True):  # a burst
+        pass
+    out("burst", size=os.path.getsize(os.path.join(d, "param.pck")))
+    try:
+        async for _ in drone.ftp.download("../../etc/passwd", d, False):
+            pass
+        out("escaped")
+    except Exception as e:
+        out("refused", error=str(e))
 
-def test_mavproxy_fetches_parameters_by_ftp_and_lists_and_gets_files(spawn, tmp_path):
-    inst, _ = start_vehicle(spawn, tmp_path, CLIENT_PACED_SPEED)
+
+'''
+
+
+def mavsdk_ftp(tmp_path, instance: int, vehicle, timeout: float = 30) -> dict:
+    """The scenario in a subprocess of its own session (mavsdk-grpc can hang at exit): each step it reached."""
+    script = tmp_path / "mavsdk_ftp.py"
+    script.write_text(SCRIPT.replace("async def main(", SCENARIO + "async def main(", 1))
+    (tmp_path / "dl").mkdir()
+    p = subprocess.Popen([sys.executable, str(script), "ftp", str(instance)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         env={**os.environ, "DOWNLOAD_DIR": str(tmp_path / "dl")})
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        out, err = p.communicate()
+    finally:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    steps = {}
+    for line in out.splitlines():
+        try:
+            record = json.loads(line)
+        except ValueError:
+            continue
+        steps[record.pop("step")] = record
+    report = f"steps:\n{out}\n--- stderr (tail):\n{err[-3000:]}\n--- vehicle:\n{vehicle.text()[-3000:]}"
+    assert "error" not in steps and "done" in steps, report
+    return steps | {"_report": report}
+
+
+def test_mavproxy_and_mavsdk_fetch_parameters_list_and_get_files_by_ftp(spawn, tmp_path):
+    inst, vehicle = start_vehicle(spawn, tmp_path, CLIENT_PACED_SPEED)
     proxy = MavProxy(inst, tmp_path)
     try:
         _, detected_at, _ = proxy.expect(r"Detected vehicle (\d+):(\d+)")
@@ -48,4 +106,13 @@ def test_mavproxy_fetches_parameters_by_ftp_and_lists_and_gets_files(spawn, tmp_
         proxy.expect(re.escape("FTP: '../../../etc/passwd' refused"), mark)  # the vehicle's STATUSTEXT
         assert not (tmp_path / "passwd").exists()
     finally:
-        proxy.close()
+        proxy.close()  # the API port is MAVSDK's now
+
+    s = mavsdk_ftp(tmp_path, inst, vehicle)
+    report = s["_report"]
+    assert s["identical"]["same"] is True, report  # MAVSDK's CRC-32 of its copy = the vehicle's CalcFileCRC32
+    got = (tmp_path / "dl" / "parameters.json.xz").read_bytes()
+    assert got == data and s["burst"]["size"] > 1000, report
+    assert "FILE_PROTECTED" in s["refused"]["error"] and "escaped" not in s, report
+    listed = {name: size for name, _, size in s["listed"]["entries"]}
+    assert listed.get("parameters.json.xz") == len(data) and "component_general.json.xz" in listed, report
