@@ -385,6 +385,7 @@ class FtpServer:
                 return
 
     def _burst_frame(self, s: _Session, last: bool) -> None:
+        self._last_request_s = self.clock()  # a burst is activity (PX4: no idle close under a long one)
         left = s.size - s.stream_offset  # the size told at the open, though the file (a log) grows
         data = s.read(s.stream_offset, min(s.stream_size, left)) if left > 0 else b""
         header = [(s.stream_seq - 1) % 65536, s.id, BURST, 0, s.stream_offset]
