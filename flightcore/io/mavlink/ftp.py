@@ -107,13 +107,9 @@ class FtpServer:
         self._next_id = 0
         self._last_reply = None  # (request seq, sender, link, message): resent when the request comes again
         self._last_request_s = 0.0
-        self._crc = None  # the CRC of a large file being computed: [link, header, read, size, done, crc]
+        self._crc = None  # the CRC of a file being computed: [link, sender, header, read, close, size, done, crc]
         self._burst_cursor = 0
         self.refused = 0  # requests answered with a NAK
-
-    @property
-    def active(self) -> bool:
-        return bool(self.sessions) or self._crc is not None
 
     # --- the router's handler ------------------------------------------------------------------------------
 
@@ -143,7 +139,7 @@ class FtpServer:
                 self.say(r.text, Severity.WARNING)
         if reply is None:  # a burst: its frames are the answer
             return
-        self._reply(link, sender, header, reply, seq)
+        self._reply(link, sender, header, reply)
 
     def _dispatch(self, link, sender, header, data: bytes) -> bytes | None:
         opcode, sid = header[2], header[1]
@@ -180,12 +176,11 @@ class FtpServer:
             raise _Refused(ERR_FILE_PROTECTED, text="FTP: writes are refused (the vehicle's files are read-only)")
         raise _Refused(ERR_UNKNOWN_COMMAND)
 
-    def _reply(self, link, sender, header, data: bytes, req_seq: int, session: int | None = None,
-               burst_complete: int = 0) -> None:
+    def _reply(self, link, sender, header, data: bytes) -> None:
+        """The answer to a request: its header with seq + 1 and ACK (or NAK: header[2] is (opcode, NAK))."""
         seq, sid, opcode, _size, offset = header
         req_opcode, kind = opcode if isinstance(opcode, tuple) else (opcode, ACK)
-        payload = HEADER.pack((seq + 1) % 65536, sid if session is None else session, kind, len(data), req_opcode,
-                              burst_complete, 0, offset) + data
+        payload = HEADER.pack((seq + 1) % 65536, sid, kind, len(data), req_opcode, 0, 0, offset) + data
         msg = link.mav.file_transfer_protocol_encode(0, sender[0], sender[1], payload.ljust(PAYLOAD_LEN, b"\0"))
         if len(data) <= 4 and not (kind == NAK and data[:1] == bytes([ERR_NO_SESSIONS])):
             self._last_reply = ((seq + 1) % 65536, sender, link, msg)  # small answers only, as PX4 keeps them
@@ -359,7 +354,7 @@ class FtpServer:
         if done >= size or not chunk:
             close()
             self._crc = None
-            self._reply(link, sender, header, struct.pack("<I", crc), header[0])
+            self._reply(link, sender, header, struct.pack("<I", crc))
 
     # --- between ticks -------------------------------------------------------------------------------------
 
