@@ -8,6 +8,7 @@ import json
 import lzma
 import os
 import struct
+import zlib
 
 import pytest
 from MAVProxy.modules.lib.param_ftp import ftp_param_decode
@@ -119,6 +120,7 @@ def tree(tmp_path, monkeypatch):
     (root / "params.json").write_text('{"MIS_TAKEOFF_ALT": 3.0}')
     log = bytes(range(256)) * 400  # 102400 bytes: three burst chunks
     (root / "logs" / "2026-12-15" / "10_00_00.ulg").write_bytes(log)
+    (root / "logs" / "big.bin").write_bytes(bytes(range(251)) * 4000)  # 1 MB: a CRC over several services
     (tmp_path / "secret.txt").write_text("outside")
     os.symlink(tmp_path / "secret.txt", root / "out.txt")
     os.symlink(tmp_path, root / "outdir")
@@ -142,7 +144,7 @@ def test_ftp_lists_reads_and_bursts_the_served_tree_and_refuses_the_rest(tree):
     assert top == ["Detc", "Fin.txt\t24", "Dlogs", "Fparams.json\t24"]  # no key, no symlink out
     assert ftp.listing("") == top  # the root whether or not the path starts with "/" (PX4 prefixes its root)
     assert ftp.listing("/etc/extras")[0].startswith("Fcomponent_general.json.xz\t")
-    assert ftp.listing("@MAV_LOG") == ["D2026-12-15"]
+    assert ftp.listing("@MAV_LOG") == ["D2026-12-15", "Fbig.bin\t1004000"]
     (name, size, mtime), = [e[1:].split("\t") for e in ftp.listing("@MAV_LOG/2026-12-15", with_time=True)]
     assert (name, int(size)) == ("10_00_00.ulg", len(log)) and int(mtime) > 1.7e9
     assert ftp.nak(F.LIST, "/", offset=len(top)) == F.ERR_EOF
@@ -164,6 +166,12 @@ def test_ftp_lists_reads_and_bursts_the_served_tree_and_refuses_the_rest(tree):
     crc = struct.unpack("<I", ftp.ack(F.CRC32, "@MAV_LOG/2026-12-15/10_00_00.ulg")[1])[0]
     assert crc == crc32_table(log)
     assert struct.unpack("<I", ftp.ack(F.CRC32, "in.txt")[1])[0] == crc32_table((root / "params.json").read_bytes())
+    ftp.send(F.CRC32, "@MAV_LOG/big.bin")  # 256 kB a service: answered a few services later
+    assert ftp.nak(F.CRC32, "in.txt") == F.ERR_FAIL  # one CRC at a time
+    h, data = ftp.reply()
+    assert (h[2], h[4]) == (F.ACK, F.CRC32)
+    big = (root / "logs" / "big.bin").read_bytes()
+    assert struct.unpack("<I", data)[0] == zlib.crc32(big, 0xFFFFFFFF) ^ 0xFFFFFFFF  # (the table's, faster)
     assert ftp.ack(F.TERMINATE, session=7)[1] == b""
     assert ftp.nak(F.TERMINATE, session=7) == F.ERR_INVALID_SESSION
     assert ftp.nak(F.READ, session=7, size=10) == F.ERR_INVALID_SESSION
