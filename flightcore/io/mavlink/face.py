@@ -173,7 +173,8 @@ class MavlinkFace:
         self.parameters.service()
         self.shell.service()
         self.missions.service()
-        self.ftp.service(deadline_ns)  # bursts, within this service's budget; nothing while idle
+        if self.ftp.busy:  # bursts, a CRC, the idle close: within this service's budget
+            self.ftp.service(deadline_ns)
         if self.logs.busy:  # LOG_ENTRY / LOG_DATA within this service's budget
             self.logs.service(deadline_ns)
         self._say_tlog_full()

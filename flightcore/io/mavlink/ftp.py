@@ -111,6 +111,11 @@ class FtpServer:
         self._burst_cursor = 0
         self.refused = 0  # requests answered with a NAK
 
+    @property
+    def busy(self) -> bool:
+        """A session open or a CRC going on: `service` has work (the face calls it only then)."""
+        return bool(self.sessions) or self._crc is not None
+
     # --- the router's handler ------------------------------------------------------------------------------
 
     def handle(self, link, msg) -> None:
