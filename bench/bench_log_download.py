@@ -5,11 +5,12 @@ vehicle hovering at --speed 1, against the same vehicle idle, side by side.
 
 One `flightstack up --no-gcs --speed 1 --hover 2` with a log directory holding a 10 MB .ulg (PX4's dated layout:
 YYYY-MM-DD/HH_MM_SS.ulg; its bytes random: the protocol does not read them). Once it hovers, a pymavlink client on
-the API link (14540 + I) is first silent for --idle-s seconds of wall clock, then lists the logs and asks for the
-whole big one (one LOG_REQUEST_DATA, then one more for each gap, as MAVSDK and QGroundControl fill them) until every
-byte has come and matches the file; the client runs on a CPU the vehicle does not use. The core's status lines (every 5 s) give the overruns and the real-time factor:
-each phase counts from the last line before it to the first line after it, and the table gives overruns per
-minute, so the two phases compare whatever their lengths. The machine's load (uptime) is printed with it.
+the API link (14540 + I), on a CPU the vehicle does not use, is first silent for --idle-s seconds of wall clock,
+then lists the logs and asks for the whole big one (one LOG_REQUEST_DATA, then one more for each gap, as MAVSDK and
+QGroundControl fill them) until every byte has come and matches the file. The core's status lines (every 5 s) give
+the overruns, the real-time factor and the link work per tick: each phase counts from the last line before it to
+the first line after it, and the table gives overruns per minute, so the two phases compare whatever their lengths.
+The machine's load (uptime) is printed with it: read the figures of one run together.
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import select
 import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -32,7 +35,7 @@ from pymavlink import mavutil  # noqa: E402
 
 from flightproto.ports import api_client_port, port_free, sysid, vehicle_ports  # noqa: E402
 
-STATUS = re.compile(r"core: t = +([\d.]+) s .*?\(([\d.]+)× real time\).*?overruns (\d+)")
+STATUS = re.compile(r"core: t = +([\d.]+) s .*?\(([\d.]+)× real time\).*?link (\d+) µs/tick.*?overruns (\d+)")
 
 
 class Vehicle:
@@ -49,14 +52,20 @@ class Vehicle:
         for line in self.proc.stderr:
             self.lines.append((time.monotonic(), line.rstrip()))
 
-    def status(self) -> list[tuple[float, float, float, int]]:
-        """(wall, simulated s, real-time factor, overruns) of each status line so far."""
+    def status(self) -> list[tuple[float, float, float, int, int]]:
+        """(wall, simulated s, real-time factor, overruns, link µs/tick since the line before) of each status
+        line so far."""
         out = []
         for wall, line in list(self.lines):
             m = STATUS.search(line)
             if m:
-                out.append((wall, float(m.group(1)), float(m.group(2)), int(m.group(3))))
+                out.append((wall, float(m.group(1)), float(m.group(2)), int(m.group(4)), int(m.group(3))))
         return out
+
+    def link_us(self, a, b) -> float:
+        """The mean link work per tick between two status lines (each line's is over the 5 s before it)."""
+        lines = [s for s in self.status() if a[0] < s[0] <= b[0]]
+        return sum(s[4] for s in lines) / len(lines) if lines else float("nan")
 
     def wait(self, predicate, timeout_s: float, what: str):
         end = time.monotonic() + timeout_s
@@ -78,6 +87,26 @@ class Vehicle:
             os.killpg(self.proc.pid, 9)
 
 
+LOG_DATA_ID = 120
+LOG_DATA_LEN = 97  # ofs uint32, id uint16, count uint8, data[90]
+
+
+def log_data_frames(sock):
+    """(id, ofs, count, data) of each LOG_DATA datagram waiting, read raw (MAVLink 2 framing; a truncated payload
+    padded again): pymavlink's parser would take a whole CPU at this rate and crowd the vehicle's. The CRC is not
+    checked: every byte is compared with the file at the end."""
+    while True:
+        try:
+            d = sock.recv(512, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            return
+        if len(d) < 12 or d[0] != 0xFD or int.from_bytes(d[7:10], "little") != LOG_DATA_ID:
+            continue
+        payload = d[10:10 + d[1]].ljust(LOG_DATA_LEN, b"\0")
+        ofs, log_id, count = struct.unpack_from("<IHB", payload)
+        yield log_id, ofs, count, payload[7:7 + count]
+
+
 def download(conn, target: int, log_id: int, size: int, timeout_s: float = 120.0) -> tuple[bytes, int, float]:
     """Every byte of log `log_id`: (the bytes, LOG_REQUEST_DATAs sent, seconds from the first request)."""
     got = bytearray(size)
@@ -85,24 +114,23 @@ def download(conn, target: int, log_id: int, size: int, timeout_s: float = 120.0
     requests, t0 = 0, time.monotonic()
     end = t0 + timeout_s
     want = [(0, size)]
+    sock = conn.port
     while want and time.monotonic() < end:
         ofs, count = want.pop(0)
         conn.mav.log_request_data_send(target, 1, log_id, ofs, count)
         requests += 1
-        quiet_until = time.monotonic() + 0.5
-        while time.monotonic() < quiet_until:
-            m = conn.recv_msg()
-            if m is None:
-                time.sleep(0.0005)
-                continue
-            if m.get_type() != "LOG_DATA" or m.id != log_id:
-                continue
-            quiet_until = time.monotonic() + 0.5
-            if m.count:
-                got[m.ofs:m.ofs + m.count] = bytes(m.data[:m.count])
-                have[m.ofs // 90] = 1
-            if m.ofs + m.count >= ofs + count or m.count < 90:
-                break
+        quiet_until, done = time.monotonic() + 0.5, False
+        while not done and time.monotonic() < quiet_until:
+            select.select([sock], [], [], 0.05)
+            for i, o, n, data in log_data_frames(sock):
+                if i != log_id:
+                    continue
+                quiet_until = time.monotonic() + 0.5
+                if n:
+                    got[o:o + n] = data
+                    have[o // 90] = 1
+                if o + n >= ofs + count or n < 90:
+                    done = True
         if not want:  # the gaps left, each one request (as MAVSDK asks for missing bins)
             i = 0
             while i < len(have):
@@ -160,6 +188,7 @@ def main() -> int:
             before = v.status()[-1]
             got, requests, seconds = download(conn, target, log_id, len(data))
             after = v.status_after(time.monotonic())
+            link_idle, link_down = v.link_us(first, idle_end), v.link_us(before, after)
             conn.mav.log_request_end_send(target, 1)
         finally:
             v.stop()
@@ -178,6 +207,7 @@ def main() -> int:
     print(f"{'overruns':24s}{idle_end[3] - first[3]:14d}{after[3] - before[3]:14d}")
     print(f"{'overruns / minute':24s}{per_min(first, idle_end):14.1f}{per_min(before, after):14.1f}")
     print(f"{'real-time factor':24s}{rtf(first, idle_end):14.3f}{rtf(before, after):14.3f}")
+    print(f"{'link work µs/tick':24s}{link_idle:14.0f}{link_down:14.0f}")
     print(f"{'download kB/s':24s}{'':>14s}{len(data) / 1000 / seconds:14.1f}")
     print(f"download: {len(data)} bytes in {seconds:.2f} s, {requests} LOG_REQUEST_DATA, "
           f"{'every byte right' if ok else 'BYTES DIFFER'}")
