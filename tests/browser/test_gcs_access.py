@@ -40,7 +40,7 @@ from test_gcs_browser import (  # noqa: F401 (browser: the fixture)
     wait_text,
     zenoh_client,
 )
-from test_gcs_controls import Watch, choose, open_folder
+from test_gcs_controls import Watch, choose, open_folder, shrink_scene
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
@@ -106,6 +106,7 @@ def own_page(station, browser):  # noqa: F811
     context = browser.new_context(viewport=VIEWPORT)
     page = open_page(browser, station.url, context)
     wait_text(page, f"vehicle {station.sysid} · AUTO.LOITER · disarmed")
+    shrink_scene(page)  # nothing here looks at the 3D scene: drawn small, it leaves the page's thread to the tests
     open_folder(page, "Plots")  # folded away: redrawing 1 kHz plots slows the browser down most
     yield page
     context.close()

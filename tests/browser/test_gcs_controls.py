@@ -136,6 +136,30 @@ def set_vector(page, label: str, values, was) -> None:
                 fields.nth(i).fill(f"{v:g}")
 
 
+SCENE_SIZE_JS = """px => {
+    const scene = document.querySelector("canvas[data-test-scene]")  // the one shrunk before, or the largest
+        || [...document.querySelectorAll("canvas")].sort((a, b) => b.width * b.height - a.width * a.height)[0];
+    scene.dataset.testScene = "1";
+    for (const box of [scene.parentElement, scene.parentElement.parentElement]) {  // what three.js sizes it by
+        for (const [k, v] of [["width", px[0]], ["height", px[1]], ["flex", "none"]]) {
+            if (px.length) box.style.setProperty(k, v, "important"); else box.style.removeProperty(k);
+        }
+    }
+}"""
+
+
+def shrink_scene(page):
+    """Draws the page's 3D scene (viser's canvas) at 48 × 32 px until restore_scene: drawn by chromium in software
+    WebGL here, at full size it holds the page's main thread, and every Playwright action waits on that thread (a
+    bare evaluate: 0.1-0.7 s at 825 × 525 px, 0.02 s at 48 × 32). The scene still runs (hidden, viser's client
+    would stop taking its messages); only the Follow check looks at it, and it is restored for that."""
+    page.evaluate(SCENE_SIZE_JS, ["48px", "32px"])
+
+
+def restore_scene(page):
+    page.evaluate(SCENE_SIZE_JS, [])
+
+
 def near(home: Home, item: planfile.MissionItem, n: float, e: float, alt: float) -> bool:
     lat, lon = item.x * 1e-7, item.y * 1e-7
     dn, de, _ = geodetic_to_ned(home, lat, lon, home.alt_m)
@@ -155,6 +179,7 @@ def test_the_pages_controls_command_the_vehicle(spawn, tmp_path, browser):  # no
         v.until(lambda: v.heartbeat and v.status, "a heartbeat and a zenoh status record")
         page = open_page(browser, url)
         wait_text(page, f"vehicle {sysid} · AUTO.LOITER · disarmed")
+        shrink_scene(page)
         open_folder(page, "Plots")  # folded away: redrawing 1 kHz plots slows the browser down most
 
         # --- parameters: fetched, one chosen and set; an out-of-range value refused ------------------------
@@ -227,7 +252,9 @@ def test_the_pages_controls_command_the_vehicle(spawn, tmp_path, browser):  # no
         # Held at the last waypoint, 3 m east (y = −3 in the vehicle's NWU): the HUD says N 4 E 3 U 3.5, and the
         # camera, told to follow, looks at it there (the page's scene is NWU).
         hud_position(page, points[-1], 0.3)
+        restore_scene(page)
         check_follow(page, (points[-1][0], -points[-1][1], points[-1][2]))
+        shrink_scene(page)
 
         # --- Return, Hold, Land ------------------------------------------------------------------------------
         for button, mode in (("Return (RTL)", "RTL"), ("Hold", "LOITER"), ("Land", "LAND")):
