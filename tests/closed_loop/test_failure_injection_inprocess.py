@@ -147,3 +147,25 @@ def test_gps_off_in_posctl_falls_back_to_altitude_mode_as_com_posctl_navl_0_says
     assert inject(api, GPS, OK) == ACCEPTED
     sticks(0.2)
     assert "local position regained" in v.said
+
+
+def test_a_failed_sensor_is_unhealthy_in_sys_status_and_gps_off_stops_gps_raw_int():
+    """What MAVSDK's health() and QGroundControl read: SYS_STATUS's health bit of an injected sensor is cleared
+    while it is failed; with the GPS off no GPS_RAW_INT goes out (PX4's stream sends on a new receiver sample)."""
+    v, api = hovering()
+    gps_bit, gyro_bit = M.MAV_SYS_STATUS_SENSOR_GPS, M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    api.drain()
+    assert api.expect("SYS_STATUS").onboard_control_sensors_health & gps_bit
+    api.expect("GPS_RAW_INT")
+    assert inject(api, GPS, OFF) == ACCEPTED
+    api.drain()
+    assert not api.expect("SYS_STATUS").onboard_control_sensors_health & gps_bit
+    v.run(1.0)
+    assert not [m for m in api.drain() if m.get_type() == "GPS_RAW_INT"]  # 5 Hz stream, none in 1 s
+    assert inject(api, GPS, OK) == ACCEPTED
+    v.run(0.5)
+    assert [m for m in api.drain() if m.get_type() == "GPS_RAW_INT"]
+    assert inject(api, GYRO, STUCK) == ACCEPTED
+    api.drain()
+    health = api.expect("SYS_STATUS").onboard_control_sensors_health
+    assert not health & gyro_bit and health & gps_bit

@@ -18,6 +18,9 @@ from pymavlink.dialects.v20 import common as M
 
 from flightcore.io.mavlink.metadata import COMPONENT_INFORMATION_ID, COMPONENT_METADATA_ID
 from flightcore.io.mavlink.requested import Requested
+from flightcore.nav.failures import GPS as GPS_UNIT
+from flightcore.nav.failures import OFF as FAILURE_OFF
+from flightcore.nav.failures import OK as FAILURE_OK
 from flightmath.frames import euler_nwu_to_ned, euler_to_quat, flu_to_frd, nwu_to_ned, quat_nwu_to_ned, wrap_pi
 from flightmath.geo import Home, ned_to_geodetic
 from flightproto.modes import Mode, custom_mode
@@ -190,14 +193,18 @@ class Streams:
                                                      int(round(lat * 1e7)), int(round(lon * 1e7)), alt)
         b = c.battery
         current_ca = min(int(b.current_a * 100), 32767)  # int16 on the wire; a fast test drain exceeds it
+        failures = getattr(c, "failures", None)
+        percent = 0 if failures is not None and failures.battery_off else b.percent  # as the failsafes read it
         if name == "SYS_STATUS":
             health = SENSORS & ~M.MAV_SYS_STATUS_GEOFENCE if "geofence" in c.failsafes else SENSORS
+            if failures is not None and failures.active:
+                health &= ~_failed_sensors(failures)
             return mav.sys_status_encode(SENSORS, SENSORS, health, 0, int(b.voltage_v * 1000), current_ca,
-                                         b.percent, 0, 0, 0, 0, 0, 0)
+                                         percent, 0, 0, 0, 0, 0, 0)
         if name == "BATTERY_STATUS":
             cells = [int(b.voltage_v / b.cells * 1000)] * b.cells + [65535] * (10 - b.cells)
             return mav.battery_status_encode(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, cells,
-                                             current_ca, -1, -1, b.percent)
+                                             current_ca, -1, -1, percent)
         if name == "SYSTEM_TIME":
             return mav.system_time_encode(int(time.time() * 1e6), boot_ms)
         if name == "HOME_POSITION":  # where it last armed, as PX4 sets it; lat/lon through the local origin
@@ -242,6 +249,9 @@ class Streams:
                                                   heading)
         ground = math.hypot(vn, ve)
         if name == "GPS_RAW_INT":
+            failures = getattr(self.commander, "failures", None)
+            if failures is not None and failures.injected.get(GPS_UNIT) == FAILURE_OFF:
+                return None  # PX4's GPS_RAW_INT goes out on a new receiver sample; an injected "off" blocks them
             cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000 if ground > 0.1 else 65535
             return mav.gps_raw_int_encode(record.t_us, 3, int(round(lat * 1e7)), int(round(lon * 1e7)),
                                           int(round(alt * 1000)), 80, 120, int(round(ground * 100)), cog, 12)
@@ -249,3 +259,23 @@ class Streams:
             throttle = int(round(100 * sum(u * u for u in record.commands) / 4)) if status.armed else 0
             return mav.vfr_hud_encode(ground, ground, heading // 100, throttle, alt, m.vz_nwu_mps)
         return None
+
+
+# SYS_STATUS's health bit of each unit MAV_CMD_INJECT_FAILURE can fail (flightcore.nav.failures), cleared while it
+# is failed, as PX4's health report clears a sensor it no longer receives: MAVSDK's health() and QGroundControl
+# read these.
+_HEALTH_OF_UNIT = {0: M.MAV_SYS_STATUS_SENSOR_3D_GYRO, 1: M.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+                   2: M.MAV_SYS_STATUS_SENSOR_3D_MAG, 3: M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+                   GPS_UNIT: M.MAV_SYS_STATUS_SENSOR_GPS}
+
+
+def _failed_sensors(failures) -> int:
+    bits = 0
+    for unit, kind in failures.injected.items():
+        if kind != FAILURE_OK:
+            bits |= _HEALTH_OF_UNIT.get(unit, 0)
+    if failures.position_lost:
+        bits |= M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    if failures.motors_off:
+        bits |= M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    return bits
