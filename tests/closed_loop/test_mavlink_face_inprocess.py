@@ -377,7 +377,9 @@ def test_a_handler_that_raises_is_counted_said_once_per_type_and_the_flight_goes
     assert vehicle.state.z_m == pytest.approx(2.5, abs=0.1) and vehicle.commander.armed
 
 
-def test_ftp_is_refused_at_once_so_clients_fall_back(vehicle):
+def test_ftp_opening_an_empty_path_is_answered_at_once_file_not_found(vehicle):
+    """An FTP request always gets its answer in the same service (flightcore/io/mavlink/ftp.py): a client's
+    OpenFileRO of no path is NAK FileNotFound, as PX4's mavlink_ftp answers it."""
     api = vehicle.client("api")
     payload = [0] * 251
     payload[3] = 4  # OpenFileRO
