@@ -28,6 +28,7 @@ from flightcore.control.trajectories import Hover, Transition
 from flightcore.nav import failsafes, geofence, rally
 from flightcore.nav import orbit as orbits
 from flightcore.nav.battery import Battery
+from flightcore.nav.braking import Braking, brake_from, move_from
 from flightcore.nav.failures import Failures
 from flightcore.nav.follow import FollowTarget, TargetFix, TargetTrack, follow_settings
 from flightcore.nav.mission_executor import MissionExecutor
@@ -42,9 +43,17 @@ from flightproto.statustext import Severity
 LANDED_Z_M = 0.10  # the ground plane is z = 0 of the local frame (home)
 LANDED_VZ_MPS = 0.15
 LANDED_HOLD_S = 0.5  # that long still on the ground → landed
+# Any other mode (PX4's MulticopterLandDetector): landed after LNDMC_TRIG_TIME on the ground slower than
+# LNDMC_XY_VEL_MAX with the thrust under this share of hover's. PX4's low thrust is 30 % of the way from
+# MPC_THR_MIN to the hover thrust; its integrator winds the thrust down there, ours stay at 0.4-0.7 of hover
+# pressed on the ground (NTSMC 0.69, px4pid 0.4), and hovering reads 1.0 ± 0.3 (never 1 s below 0.85).
+LNDMC_TRIG_TIME_S = 1.0
+LNDMC_XY_VEL_MAX_MPS = 1.5
+LOW_THRUST_SHARE = 0.85
 AIRBORNE_Z_M = 0.30
 TAKEOFF_REACHED_M = 0.15
 MAX_CHANGE_SPEED_MPS = 20.0
+STILL_MPS, STILL_MPS2 = 0.2, 0.5  # slower than this, a mode holds where it is without a braking reference
 STOPPED = (0.0, 0.0, 0.0, 0.0)
 TAKEOVER_HOLD, TAKEOVER_LAND = 0, 1  # COM_TAKEOVER_ACT
 STICK_MODES = (Mode.POSCTL, Mode.ALTCTL, Mode.STABILIZED)  # flown by MANUAL_CONTROL (flightcore.nav.sticks)
@@ -318,6 +327,7 @@ class Commander:
         self._fence_checked_s, self._outside_fence = -math.inf, False  # the last geofence test (5 Hz) and its answer
         self._fence_checked = None  # the fence it tested: a new one is tested at once
         self._landed_at: float | None = None
+        self._hold_here = False  # a hold now holds where the vehicle is, not braked to a stop (a fence breach)
         self._pending: list = list(self.start_requests)
         self.sticks: Sticks | None = None  # the latest MANUAL_CONTROL (flightcore.nav.sticks); None: none heard
         self._sticks_heard_s: float | None = None
@@ -429,7 +439,7 @@ class Commander:
             self._take_over(state)
         while self._pending:
             self.handle(self._pending.pop(0))
-        self._detect(t_s, state)
+        self._detect(t_s, state, commands)
         if self.status.mode is Mode.AUTO_MISSION and self.status.armed:
             self._fly_mission(t_s, state)
         elif self.status.mode is Mode.POSCTL and self.sticks is not None and self.status.armed:
@@ -475,7 +485,11 @@ class Commander:
                 self.offboard_lost()
             text = o.text
             if o.mode is not None:
+                # a fence breach holds where it was found, not braked on outside (PX4's loiter point for a breach:
+                # geofence_breach_avoidance.cpp generateLoiterPointForMultirotor, inside the fence)
+                self._hold_here = outside
                 d = self.handle(SetMode(o.mode))
+                self._hold_here = False
                 if not d.accepted:
                     text = f"{o.what}refused ({d.reason})"
             if o.say:
@@ -485,6 +499,10 @@ class Commander:
         """POSCTL with sticks (flightcore.nav.sticks): the last sticks until COM_RC_LOSS_T, then centred (PX4's
         Sticks on a lost signal); on the ground the roll/pitch sticks wait for the take-off."""
         if self._pos_sticks is None:  # from where the reference is: no jump
+            sticks, dz = self._flown_sticks(), self.settings.hold_dz
+            if isinstance(self.reference, Braking) and t < self.reference.end_s and \
+                    max(abs(sticks.pitch), abs(sticks.roll), abs(sticks.throttle), abs(sticks.yaw)) <= dz:
+                return  # sticks centred: the stop flies on (PositionSticks would start at its drag's full brake)
             r = self.reference.at(t)
             self._pos_sticks = PositionSticks((r.x_m, r.y_m, r.z_m), (r.vx_mps, r.vy_mps, r.vz_mps), r.yaw_rad)
         sticks = self._flown_sticks()
@@ -566,8 +584,9 @@ class Commander:
             self.reference = Transition.at_speed((x, y, z), (x, y, alt), self._t, st.climb_speed_mps, yaw)
         elif action == "follow":
             self._follow, self._target_said = FollowTarget(self.target, (x, y, z), yaw, self.home[2]), None
-        elif action == "hold":
-            self.reference = Hover(x, y, z, yaw)
+        elif action == "hold":  # brake from the motion flown and hold where it stops (PX4's stop point)
+            brake = None if self.status.landed or self._hold_here else self._brake((x, y, z), yaw)
+            self.reference = Hover(x, y, z, yaw) if brake is None else brake
         elif action == "mission":
             self.reference = Hover(x, y, z, yaw) if self.status.landed else self._hold_reference()
             self.mission.resume()
@@ -609,6 +628,10 @@ class Commander:
             return
         if self.status.landed:
             self._landed_at = None  # taking off: no auto-disarm on the way up (PX4's land detector lets go)
+        elif (brake := self._brake(here, yaw)) is not None:  # from the motion flown, as PX4's reposition
+            self.reference = move_from(brake, request.point, request.speed_mps or self.cruise_speed_mps,
+                                       st.climb_speed_mps, request.yaw_rad)
+            return
         length, climb = math.dist(here, request.point), abs(request.point[2] - here[2])
         speed = orbits.line_speed(length, climb, request.speed_mps or self.cruise_speed_mps, st.climb_speed_mps)
         self.reference = Transition.at_speed(here, request.point, self._t, speed, yaw, request.yaw_rad)  # turning
@@ -633,7 +656,7 @@ class Commander:
         same = prev is not None and prev.center == (cx, cy, cz) and prev.radius_m == radius_m
         self.orbit = (same and prev.changed(self._t, velocity, yb)) or \
             orbits.Orbit.start(here, ref.yaw_rad, self._t, (cx, cy, cz), radius_m, velocity, yb,
-                               st.cruise_speed_mps, st.climb_speed_mps)
+                               st.cruise_speed_mps, st.climb_speed_mps, self._brake(here, ref.yaw_rad))
         self.reference = self.orbit
         turn = "clockwise" if velocity > 0 else "counter-clockwise"
         if abs(velocity) < abs(asked) - 1e-3:  # PX4 lowers it without a word; we say it
@@ -643,6 +666,17 @@ class Commander:
         self._say(f"orbit: {radius_m:g} m {turn} at {abs(velocity):.2f} m/s, yaw "
                   f"{orbits.YAW_BEHAVIOURS.get(yb, orbits.YAW_BEHAVIOURS[0])}")
 
+    def _brake(self, here: tuple, yaw: float):
+        """The stop from where the vehicle is, at its velocity and the reference's acceleration (ÿ_ref continuous),
+        within MPC_ACC_HOR / MPC_JERK_AUTO (flightcore.nav.braking; PX4's FlightTaskAuto::activate); None when
+        there is nothing to brake (a stop of under 1 cm)."""
+        s = self._state
+        r = self.reference.at(self._t)
+        acc = (r.ax_mps2, r.ay_mps2, r.az_mps2) if hasattr(r, "ax_mps2") else (0.0, 0.0, 0.0)
+        if math.hypot(s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps) < STILL_MPS and math.hypot(*acc) < STILL_MPS2:
+            return None
+        return brake_from(here, (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps), acc, self._t, yaw, self.settings)
+
     def _hold_reference(self):
         """Hold where the reference is now (not where the vehicle is): no jump in what the controllers see."""
         r = self.reference.at(self._t)
@@ -650,19 +684,29 @@ class Commander:
 
     # --- events of flight ----------------------------------------------------------------------------
 
-    def _detect(self, t: float, s: MeasuredState) -> None:
+    def _pushing_down(self, s: MeasuredState, commands: tuple) -> bool:
+        """PX4's ground contact in any mode (MulticopterLandDetector.cpp): not moving horizontally
+        (LNDMC_XY_VEL_MAX) and the thrust low — below LOW_THRUST_SHARE of the hover thrust, the ground holding the
+        rest of the weight. `commands` STOPPED: not known (the first tick)."""
+        if commands is STOPPED or math.hypot(s.vx_nwu_mps, s.vy_nwu_mps) >= LNDMC_XY_VEL_MAX_MPS:
+            return False
+        return sum(u * u for u in commands) < LOW_THRUST_SHARE * 4.0 * self.battery.hover_u2  # thrust ∝ u²
+
+    def _detect(self, t: float, s: MeasuredState, commands: tuple = STOPPED) -> None:
         st, status = self.settings, self.status
         on_ground = s.z_m < LANDED_Z_M and abs(s.vz_nwu_mps) < LANDED_VZ_MPS
         if status.landed:
             if s.z_m > AIRBORNE_Z_M:
                 self.status = replace(status, landed=False)
                 self._still_since = None
-        elif on_ground and (status.mode in (Mode.AUTO_LAND, Mode.AUTO_RTL)
-                            or status.mode is Mode.AUTO_MISSION and self.mission.landing
-                            or status.mode in STICK_MODES and self.sticks is not None and self.sticks.throttle < 0):
+        elif on_ground and ((landing := status.mode in (Mode.AUTO_LAND, Mode.AUTO_RTL)
+                             or status.mode is Mode.AUTO_MISSION and self.mission.landing
+                             or status.mode in STICK_MODES and self.sticks is not None and self.sticks.throttle < 0)
+                            or status.armed and self._pushing_down(s, commands)):  # any other mode: PX4's shape
             self._still_since = t if self._still_since is None else self._still_since
-            if t - self._still_since >= LANDED_HOLD_S:  # (PX4's land detector: in the stick modes too)
-                mode = status.mode if status.mode in (Mode.AUTO_MISSION, *STICK_MODES) else Mode.AUTO_LOITER
+            if t - self._still_since >= (LANDED_HOLD_S if landing else LNDMC_TRIG_TIME_S):
+                mode = status.mode if status.mode in (Mode.AUTO_MISSION, *STICK_MODES) or not landing \
+                    else Mode.AUTO_LOITER
                 self.status = replace(status, landed=True, mode=mode)
                 self._landed_at = t
                 self._say("landed")

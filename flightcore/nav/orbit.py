@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 from flightcore.control.trajectories import Transition
 from flightcore.control.types import Reference
+from flightcore.nav.braking import move_from
 from flightmath.frames import wrap_pi
 
 # ORBIT_YAW_BEHAVIOUR (MAVLink common.xml)
@@ -101,10 +102,11 @@ class Orbit:
     @classmethod
     def start(cls, here: tuple[float, float, float], yaw_rad: float, t0: float, center: tuple[float, float, float],
               radius_m: float, velocity_mps: float, yaw_behaviour: int, cruise_mps: float,
-              climb_mps: float) -> Orbit:
+              climb_mps: float, brake=None) -> Orbit:
         """The orbit about `center` flown from `here` (NWU, m, heading `yaw_rad`) from time t0 on: a line to the
         circle's closest point (at the cruise speed, its climb or descent within `climb_mps`), then round it.
-        From the centre itself the circle is entered straight ahead."""
+        From the centre itself the circle is entered straight ahead. `brake` (flightcore.nav.braking.Braking from
+        `here`): the approach starts from the motion flown then, not from rest."""
         cx, cy, cz = center
         dx, dy = here[0] - cx, here[1] - cy
         d = math.hypot(dx, dy)
@@ -117,7 +119,8 @@ class Orbit:
         held = yaw_rad
         entry_yaw = cls._yaw_at(yaw_behaviour, phi0, omega, held)
         speed = line_speed(math.dist(here, entry), abs(entry[2] - here[2]), cruise_mps, climb_mps)
-        approach = Transition.at_speed(tuple(here), entry, t0, speed, yaw_rad, entry_yaw)
+        approach = Transition.at_speed(tuple(here), entry, t0, speed, yaw_rad, entry_yaw) if brake is None else \
+            move_from(brake, entry, cruise_mps, climb_mps, entry_yaw)
         ramp = max(1.0, 1.875 * abs(velocity_mps) / TANGENTIAL_ACC_MPS2)  # the blend's peak s̈ is 1.875/T
         return cls(tuple(center), radius_m, velocity_mps, yaw_behaviour, approach, phi0, held, ramp,
                    approach.t0 + approach.duration)
