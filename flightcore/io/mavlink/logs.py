@@ -23,9 +23,12 @@ the links' share of each tick and no more (bench/bench_log_download.py measures 
 from __future__ import annotations
 
 import os
+import struct
 import time
 from collections.abc import Callable
 from pathlib import Path
+
+from pymavlink.dialects.v20 import common as M
 
 from flightproto.statustext import Severity
 
@@ -34,6 +37,22 @@ BLOCK = 64 * 1024  # read ahead from the file at a time
 SUFFIX = ".ulg"
 MAX_ENTRIES = 0xFFFF  # LOG_ENTRY's id is a uint16
 UNTIMED_PIECES = 16  # a service without a deadline (in-process tests) sends at most this many LOG_DATA
+
+
+_LOG_DATA_HEAD = struct.Struct("<IHB")  # LOG_DATA's ofs, id, count; its 90 data bytes follow
+
+
+class _LogData(M.MAVLink_log_data_message):
+    """LOG_DATA packed from its bytes as they are (pymavlink's pack takes the 90 bytes as 90 arguments): the same
+    frame, a third cheaper; numbering, signing and sending stay the link's."""
+
+    def __init__(self, log_id: int, ofs: int, count: int, data: bytes):
+        super().__init__(log_id, ofs, count, data)
+        self._raw = data
+
+    def pack(self, mav, force_mavlink1=False):
+        return self._pack(mav, self.crc_extra, _LOG_DATA_HEAD.pack(self.ofs, self.id, self.count) + self._raw,
+                          force_mavlink1=force_mavlink1)
 
 
 def list_logs(log_dir: Path) -> list[tuple[Path, int, int]]:
@@ -168,12 +187,11 @@ class LogDownload:
             self._send_entry(link)
             if deadline_ns is not None and perf() >= deadline_ns:
                 return
-        encode = link.mav.log_data_encode if self._sending else None
         n = 0
         while self._sending:
             piece = self._piece(min(self._remaining, PIECE))
             count = len(piece)
-            link.send(encode(self._id, self._ofs, count, piece.ljust(PIECE, b"\0")))
+            link.send(_LogData(self._id, self._ofs, count, piece.ljust(PIECE, b"\0")))
             self.sent_bytes += count
             self._ofs += count
             self._remaining -= count
