@@ -344,8 +344,9 @@ def run_up(args) -> int:
                      f"{sim_port(instance)}, speed {args.speed:g}, config {args.config}, home {home_of(k, home)}"
                      + (f", cpu {sim_cpu}" if sim_cpu is not None else ""))
         gcs_link, api_link, _ = mavlink_links(instance)
-        launcher.say(f"core{suffix}  pid {core.proc.pid}: flight core sysid {boot_sysid(args, k, instance)}, controller "
-                     f"{args.controller}" + (f", hover at {args.hover:g} m" if args.hover is not None else ", disarmed")
+        launcher.say(f"core{suffix}  pid {core.proc.pid}: flight core sysid {boot_sysid(args, k, instance)}, "
+                     f"controller {args.controller}"
+                     + (f", hover at {args.hover:g} m" if args.hover is not None else ", disarmed")
                      + f"; MAVLink udp {gcs_link.local} → {gcs_link.remote}, {api_link.local} → {api_link.remote}"
                      + (f", cpu {core_cpu}" if core_cpu is not None else ""))
     if not args.no_gcs:

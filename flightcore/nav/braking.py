@@ -133,9 +133,10 @@ class Moving:
 
 
 def brake_from(here, velocity, acceleration, t0: float, yaw_rad: float, settings) -> Braking:
-    """The stop within the limits of `settings` (FlightSettings: MPC_ACC_HOR, MPC_ACC_UP_MAX, MPC_ACC_DOWN_MAX)."""
+    """The stop within the limits of `settings` (FlightSettings: MPC_ACC_HOR, MPC_ACC_UP_MAX, MPC_ACC_DOWN_MAX,
+    MPC_JERK_AUTO)."""
     return Braking(here, velocity, acceleration, t0, yaw_rad, settings.acc_hor_mps2, settings.acc_up_mps2,
-                   settings.acc_down_mps2)
+                   settings.acc_down_mps2, settings.jerk_auto_mps3)
 
 
 def move_from(brake: Braking, target, speed_mps: float, climb_mps: float, yaw_end_rad: float | None = None):

@@ -52,7 +52,7 @@ MAV_MISSION_ERROR = MI.MAV_MISSION_ERROR
 MAX_FENCE_ITEMS = 256  # a fence this vehicle stores (PX4: DM_KEY_FENCE_POINTS_MAX)
 
 # The braking model of GF_PREDICT reads MPC_ACC_HOR, MPC_ACC_UP_MAX and MPC_ACC_DOWN_MAX from the settings;
-# MPC_ACC_HOR_MAX and MPC_JERK_AUTO are no parameters here: PX4's defaults.
+# MPC_ACC_HOR_MAX is no parameter here: PX4's default. MPC_JERK_AUTO from the settings (its default here).
 ACC_HOR_MPS2, ACC_HOR_MAX_MPS2, JERK_AUTO_MPS3 = 3.0, 5.0, 4.0
 ACC_UP_MAX_MPS2, ACC_DOWN_MAX_MPS2 = 4.0, 3.0
 CHECK_INTERVAL_S = 0.2  # navigator's GEOFENCE_CHECK_INTERVAL_US
@@ -259,15 +259,16 @@ def braking_distance_m(speed_mps: float, accel0_mps2: float, accel_mps2: float, 
 
 
 def predicted_point(pos: tuple[float, float, float], vel: tuple[float, float, float], acc_hor: float = ACC_HOR_MPS2,
-                    acc_up: float = ACC_UP_MAX_MPS2, acc_down: float = ACC_DOWN_MAX_MPS2) -> tuple[float, float, float]:
+                    acc_up: float = ACC_UP_MAX_MPS2, acc_down: float = ACC_DOWN_MAX_MPS2,
+                    jerk: float = JERK_AUTO_MPS3) -> tuple[float, float, float]:
     """Where GF_PREDICT tests the fence: ahead along the horizontal velocity by the multicopter braking distance
     (plus one check interval flown), and up or down by the vertical one (navigator_main.cpp)."""
     vx, vy, vz = vel
     speed = math.hypot(vx, vy)
-    ahead = braking_distance_m(speed, max(acc_hor, ACC_HOR_MAX_MPS2), acc_hor, JERK_AUTO_MPS3) \
+    ahead = braking_distance_m(speed, max(acc_hor, ACC_HOR_MAX_MPS2), acc_hor, jerk) \
         + CHECK_INTERVAL_S * speed
     climb_brake = acc_down if vz > 0 else acc_up
-    up = braking_distance_m(vz, max(acc_up, acc_down), climb_brake, JERK_AUTO_MPS3) + CHECK_INTERVAL_S * abs(vz)
+    up = braking_distance_m(vz, max(acc_up, acc_down), climb_brake, jerk) + CHECK_INTERVAL_S * abs(vz)
     ux, uy = (vx / speed, vy / speed) if speed > 0 else (0.0, 0.0)
     sign = (vz > 0) - (vz < 0)  # matrix::sign: at rest no vertical offset
     return pos[0] + ux * ahead, pos[1] + uy * ahead, pos[2] + sign * up
@@ -276,10 +277,11 @@ def predicted_point(pos: tuple[float, float, float], vel: tuple[float, float, fl
 def breached(fence: Fence, pos, vel, home, s) -> bool:
     """Is the vehicle (NWU position and velocity) outside the fence — the uploaded areas, and with GF_PREDICT the
     distance limits too, at the predicted point (without it, the failsafe row tests the limits at the position).
-    `s`: the FlightSettings (GF_PREDICT, GF_MAX_HOR_DIST, GF_MAX_VER_DIST, MPC_ACC_HOR/_UP_MAX/_DOWN_MAX)."""
+    `s`: the FlightSettings (GF_PREDICT, GF_MAX_HOR_DIST, GF_MAX_VER_DIST, MPC_ACC_HOR/_UP_MAX/_DOWN_MAX,
+    MPC_JERK_AUTO)."""
     if not s.fence_predict:
         return not fence.contains(pos[0], pos[1])
-    x, y, z = predicted_point(pos, vel, s.acc_hor_mps2, s.acc_up_mps2, s.acc_down_mps2)
+    x, y, z = predicted_point(pos, vel, s.acc_hor_mps2, s.acc_up_mps2, s.acc_down_mps2, s.jerk_auto_mps3)
     return (not fence.contains(x, y)
             or (s.fence_radius_m > 0 and math.hypot(x - home[0], y - home[1]) > s.fence_radius_m)
             or (s.fence_height_m > 0 and z - home[2] > s.fence_height_m))

@@ -50,6 +50,8 @@ class FlightSettings:
     vel_manual_mps: float = _param("MPC_VEL_MANUAL", 10.0)
     acc_hor_mps2: float = _param("MPC_ACC_HOR", 3.0)
     jerk_max_mps3: float = _param("MPC_JERK_MAX", 8.0)
+    jerk_auto_mps3: float = _param("MPC_JERK_AUTO", 4.0)  # missions (flightcore.nav.mission_path), braking
+    xy_traj_p: float = _param("MPC_XY_TRAJ_P", 0.5)  # a corner's share of MPC_ACC_HOR
     tilt_max_air_deg: float = _param("MPC_TILTMAX_AIR", 45.0)
     man_tilt_max_deg: float = _param("MPC_MAN_TILT_MAX", 35.0)
     hold_dz: float = _param("MPC_HOLD_DZ", 0.1)

@@ -199,6 +199,8 @@ def _declare(g: GainSet) -> tuple[ParamDef, ...]:
         _real("MPC_VEL_MANUAL", 10.0, 1.0, 20.0, "m/s", "POSCTL: horizontal speed at full stick"),
         _real("MPC_ACC_HOR", 3.0, 2.0, 15.0, "m/s²", "POSCTL: horizontal acceleration"),
         _real("MPC_JERK_MAX", 8.0, 0.5, 500.0, "m/s³", "POSCTL: horizontal jerk limit"),
+        _real("MPC_JERK_AUTO", 4.0, 1.0, 80.0, "m/s³", "auto modes (missions, braking): jerk limit"),
+        _real("MPC_XY_TRAJ_P", 0.5, 0.1, 1.0, "", "missions: share of MPC_ACC_HOR a corner may use"),
         _real("MPC_MAN_TILT_MAX", 35.0, 1.0, 90.0, "deg", "ALTCTL/STABILIZED: tilt at full stick"),
         _real("MPC_HOLD_DZ", 0.1, 0.0, 1.0, "", "stick dead zone"),
         _real("MPC_XY_MAN_EXPO", 0.6, 0.0, 1.0, "", "roll/pitch stick expo"),

@@ -4,9 +4,9 @@ with a pymavlink client: what a hostile or careless client sent, and what the ve
 import math
 
 import pytest
+from missionproto import fence_items
 from pymavlink.dialects.v20 import common as M
 from test_commands_inprocess import take_off
-from missionproto import fence_items
 from test_geofence_rally_inprocess import FENCE, RALLY, SQUARE, download, home_of, rally_point, upload
 from vehicle_harness import InProcessVehicle
 

@@ -55,12 +55,12 @@ def test_mav_sys_id_set_in_the_shell_is_the_heartbeat_sysid_after_a_restart(spaw
     try:
         assert heartbeat_from(conn) == 1 + n  # a fresh store: 1 + instance, as PX4's rcS sets it
         out = shell_line(conn, "param set MAV_SYS_ID 77", "pxh> ")
-        assert "MAV_SYS_ID: curr: %d -> new: 77" % (1 + n) in out
+        assert f"MAV_SYS_ID: curr: {1 + n} -> new: 77" in out
         assert f"MAV_SYS_ID 77 applies at the next boot (sysid {1 + n} until then)" in out
         assert heartbeat_from(conn) == 1 + n  # this boot keeps its sysid
         core.signal(signal.SIGTERM)
         assert core.wait(5) == 0  # a clean stop writes the parameter file first
-        again = spawn(core_args)
+        spawn(core_args)  # the spawn fixture stops it at the end
         deadline = time.monotonic() + START_S
         while (sysid := heartbeat_from(conn)) != 77:  # the old core's last heartbeats may still be queued
             assert time.monotonic() < deadline and sysid == 1 + n, sysid

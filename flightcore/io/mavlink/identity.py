@@ -1,9 +1,10 @@
 """PROTOCOL_VERSION and the standard modes protocol (AVAILABLE_MODES, CURRENT_MODE), as PX4 answers them.
 
-The installed pymavlink (2.4.50) has neither in common.xml: PROTOCOL_VERSION (id 300) is in none of its dialects, and
-AVAILABLE_MODES (435), CURRENT_MODE (436), AVAILABLE_MODES_MONITOR (437) are only in development.xml. So PROTOCOL_VERSION
-is defined here as MAVLink's C library defines it (22 bytes, CRC extra 217) and all four are added to common's message
-map, so that the links (and any pymavlink parser of this process) decode them; QGroundControl and MAVSDK carry them.
+The installed pymavlink (2.4.50) has neither in common.xml: PROTOCOL_VERSION (id 300) is in none of its dialects,
+and AVAILABLE_MODES (435), CURRENT_MODE (436), AVAILABLE_MODES_MONITOR (437) are only in development.xml. So
+PROTOCOL_VERSION is defined here as MAVLink's C library defines it (22 bytes, CRC extra 217) and all four are
+added to common's message map, so that the links (and any pymavlink parser of this process) decode them;
+QGroundControl and MAVSDK carry them.
 
 - PROTOCOL_VERSION (PX4: mavlink_main.cpp send_protocol_version): version 200 (the link speaks MAVLink 2), min 100,
   max 200, spec_version_hash zero (PX4's TODO), library_version_hash the first 8 bytes of the library's git hash
