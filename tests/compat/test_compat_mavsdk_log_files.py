@@ -2,10 +2,14 @@
 tests/compat/test_compat_mavsdk.py starts it), in one flight: arm and disarm make the core write one .ulg
 (PX4's logger, SDLOG_MODE 0); `log_files.get_entries` lists it over LOG_REQUEST_LIST / LOG_ENTRY and
 `log_files.download_log_file` fetches it over LOG_REQUEST_DATA / LOG_DATA (MAVSDK asks chunk by chunk and fills
-gaps), byte for byte the file the core wrote; `log_files.erase_all_log_files` (LOG_ERASE) then removes it."""
+gaps), byte for byte the file the core wrote; `log_files.erase_all_log_files` (LOG_ERASE) then removes it. Then
+MAVSDK's shell plugin (SERIAL_CONTROL, device SHELL): `shell.receive()` subscribed, `shell.send` of
+`commander status`, a line longer than one SERIAL_CONTROL (MAVSDK sends its pieces without RESPOND) right after it,
+and `param show SYS_HITL`: each answered whole, ending in pxh's prompt."""
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -13,7 +17,10 @@ import sys
 from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
 from test_compat_mavsdk import SCRIPT
 
-SCENARIO = r'''
+from flightcore.params.store import BY_NAME
+
+LONG_LINE = "# a comment of 92 characters, more than the 70 of one SERIAL_CONTROL: MAVSDK sends it in two"
+SCENARIO = f"LONG_LINE = {LONG_LINE!r}\n" + r'''
 async def log_files(drone, instance):
     await drone.action.arm()
     await first(drone.telemetry.armed(), bool, 5, "armed")
@@ -32,6 +39,36 @@ async def log_files(drone, instance):
     out("downloaded", path=path, progress=last, written=len(written), same=same)
     await drone.log_files.erase_all_log_files()
     out("erased")
+
+    from mavsdk_grpc.shell import Device
+    said = []  # the shell's answer as MAVSDK hands it over, piece by piece
+
+    async def listen():
+        async for r in drone.shell.receive():
+            said.append(r.data)
+
+    async def until(done, timeout):
+        deadline = time.monotonic() + timeout
+        while not done("".join(said)):
+            if time.monotonic() > deadline:
+                return False
+            await asyncio.sleep(0.01)
+        return True
+
+    listener = asyncio.ensure_future(listen())
+    # MAVSDK asks for an answer (RESPOND) only once its receiver is subscribed inside mavsdk_server, and the gRPC
+    # stream may get there after a send: without it the vehicle, as PX4, runs the line and ends the session
+    # unanswered. So a line that runs nothing (a comment) until its echo comes back.
+    for tries in range(1, 21):
+        await drone.shell.send("# ready", Device.SHELL)
+        if await until(lambda t: "# ready\n" in t, 0.25):
+            break
+    await drone.shell.send("commander status", Device.SHELL)  # back to back: not yet answered when the next comes
+    await drone.shell.send(LONG_LINE, Device.SHELL)
+    await drone.shell.send("param show SYS_HITL", Device.SHELL)
+    await until(lambda t: "parameters shown.\npxh> " in t, 5)
+    listener.cancel()
+    out("shell", tries=tries, text="".join(said))
 
 
 '''
@@ -77,3 +114,22 @@ def test_mavsdk_log_files_lists_downloads_and_erases_the_flights_ulog(spawn, tmp
     assert len(got) == entries[0]["size"] > 1000 and got[:7] == b"ULog\x01\x12\x35", report
     d = s["downloaded"]
     assert d["progress"] > 0.9 and d["written"] == 1 and d["same"] == [True], report  # byte for byte the .ulg
+
+    text = s["shell"]["text"]
+    status = answer(text, "commander status")  # said whole though the long line came before it was sent
+    assert re.match(r"armed: no\nmode: \S+\nlanded: yes\nt: [\d.]+ s\n", status), report
+    assert "failsafes: none\nfailures injected: none\n" in status, report
+    assert answer(text, LONG_LINE) == "", report  # both pieces echoed, the line run (a comment: nothing said)
+    hitl = BY_NAME["SYS_HITL"]
+    assert re.search(rf"^x   SYS_HITL \[\d+,\d+\] : {int(hitl.default)}\n", answer(text, "param show SYS_HITL"),
+                     re.M), report
+    assert text.endswith(f"1/{len(BY_NAME)} parameters shown.\npxh> "), report
+
+
+def answer(text: str, line: str) -> str:
+    """What the shell said to `line`: from its echo to the next prompt."""
+    start = text.find(line + "\n")
+    assert start >= 0, f"no echo of {line!r} in:\n{text}"
+    end = text.find("pxh> ", start)
+    assert end >= 0, f"no prompt after {line!r} in:\n{text}"
+    return text[start + len(line) + 1:end]

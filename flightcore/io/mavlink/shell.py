@@ -108,11 +108,10 @@ class Shell:
         s.signed = bool(msg.get_signed())
         data = bytes(msg.data[:min(max(msg.count, 0), DATA_LEN)])
         self._feed(s, data)
-        if not msg.flags & M.SERIAL_CONTROL_FLAG_RESPOND:  # PX4: no response asked, the shell is no longer used
-            if s.line:  # but a piece of a longer line (MAVSDK sends them so) waits for the rest, unanswered
-                s.out.clear()
-            else:
-                del self.sessions[link]
+        if not msg.flags & M.SERIAL_CONTROL_FLAG_RESPOND and not s.line:  # PX4: no response asked, the shell is
+            del self.sessions[link]  # no longer used. A piece of a longer line (MAVSDK sends all but the last so)
+            # waits for the rest, and what the session has to say stays: the answer of the line before it is not
+            # yet sent when a client sends its lines back to back
 
     def service(self) -> None:
         """Between ticks: the next few pieces of every session's output."""
