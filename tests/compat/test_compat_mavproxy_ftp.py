@@ -2,7 +2,8 @@
 tests/compat/compat_vehicle.py): MAVProxy's param module fetches `@PARAM/param.pck?withdefaults=1` by FTP when the
 vehicle offers it (as it does from PX4, which serves the file: src/modules/mavlink/mavlink_ftp_param.cpp), and its
 ftp module lists, gets and checks the CRC of the served files; MAVSDK lists, downloads (plain and burst) and
-compares CRCs; a path out of the served tree is refused to both. How MAVProxy is run:
+compares CRCs; a path out of the served tree is refused to both. MAVProxy's nsh module runs a line in the
+vehicle's MAVLink shell. How MAVProxy is run:
 tests/compat/test_compat_mavproxy.py; MAVSDK: tests/compat/test_compat_mavsdk.py."""
 
 import json
@@ -84,6 +85,16 @@ def test_mavproxy_and_mavsdk_fetch_parameters_list_and_get_files_by_ftp(spawn, t
         assert got_at - detected_at < 5.0, f"parameters {got_at - detected_at:.1f} s after detection"
         m, _, _ = proxy.expect(r"MIS_TAKEOFF_ALT\s+(\S+)", proxy.send("param show MIS_TAKEOFF_ALT"))
         assert float(m[1]) == BY_NAME["MIS_TAKEOFF_ALT"].default
+
+        # The vehicle's shell from MAVProxy's nsh module (SERIAL_CONTROL, device SHELL, RESPOND | MULTI | EXCLUSIVE,
+        # lines ending in \r\n, empty polls): its answer is printed as it comes; "." leaves it (MAVProxy's
+        # `nsh stop` would go to the shell as a line once it has started)
+        proxy.send("module load nsh")
+        proxy.send("nsh start")
+        mark = proxy.send("param show SYS_HITL")
+        proxy.expect(rf"^x   SYS_HITL \[\d+,{len(PARAMS)}\] : {int(BY_NAME['SYS_HITL'].default)}$", mark)
+        proxy.expect(rf"1/{len(PARAMS)} parameters shown\.", mark)
+        proxy.send(".")
 
         mark = proxy.send("ftp list @MAV_LOG")  # PX4's virtual directory of the logs: this run's .tlog is there
         proxy.expect(r"^\s+\S+\.tlog\t\d+", mark)
