@@ -13,6 +13,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 
 from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
 from test_compat_mavsdk import SCRIPT
@@ -109,6 +110,10 @@ def test_mavsdk_log_files_lists_downloads_and_erases_the_flights_ulog(spawn, tmp
     report = s["_report"]
     entries = s["entries"]["entries"]
     assert len(entries) == 1 and entries[0]["id"] == 0, report  # PX4 numbers its logs from 0
+    # LOG_ERASE has no answer (MAVSDK returns once it is sent): the file goes from disk when the vehicle has read it.
+    deadline = time.monotonic() + 5.0
+    while list((tmp_path / "logs").rglob("*.ulg")) and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert s["erased"] and not list((tmp_path / "logs").rglob("*.ulg")), report  # LOG_ERASE: gone from disk
     got = open(s["downloaded"]["path"], "rb").read()
     assert len(got) == entries[0]["size"] > 1000 and got[:7] == b"ULog\x01\x12\x35", report
