@@ -60,6 +60,9 @@ def test_mavsdk_offboard_velocity_body_position_velocity_attitude_and_rates(spaw
     # a little down (1.5 m/s · sin θ) until it levels off at speed.
     assert -0.2 < v["down"] < 0.7, report
     assert abs(s["tilted"]["pitch_deg"]) < 2.0 and abs(s["tilted"]["yaw_deg"] - 90.0) < 3.0, report
-    assert s["accelerated_right"]["down"] < 0.5, report  # thrust 0.5 (MPC_THR_HOVER) about holds the height
+    # Thrust 0.5 (MPC_THR_HOVER) is the weight, not tilt-compensated (as PX4): tilted 10° it sinks at
+    # g·(1 − cos 10°) ≈ 0.15 m/s² from the hand-over's own vertical speed — ≈ 0.5 m/s by here, where a lost thrust
+    # would be falling at ≈ 10 m/s.
+    assert s["accelerated_right"]["down"] < 1.0, report
     assert s["yawing"]["yaw_rad_s"] == pytest.approx(0.524, abs=0.05), report
     assert "offboard_stopped" in s, report
