@@ -37,10 +37,11 @@ from test_gcs_browser import (  # noqa: F401 (browser: the fixture)
     free_tcp_port,
     link_in,
     open_page,
+    shrink_scene,
     wait_text,
     zenoh_client,
 )
-from test_gcs_controls import Watch, choose, open_folder, shrink_scene
+from test_gcs_controls import Watch, choose, open_folder
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 

@@ -87,10 +87,12 @@ def sent(page, value, timeout_s: float = 10.0):
 
 
 def click(page, name: str) -> None:
-    """A button, clicked as soon as it is there: forced, because waiting for it to hold still for two frames in a
-    row (Playwright's check) costs seconds a click on a busy machine — the page draws its scene in software —
-    and what a click did is checked on the vehicle anyway."""
-    page.get_by_role("button", name=name, exact=True).click(force=True)
+    """A button, clicked as soon as it is there: its click event dispatched to the button itself. Not a forced
+    click at its place: a folder opening just before still moves the buttons, and a forced click landed on the
+    one above ("Set parameter" for "Fetch parameters"); nor Playwright's own click, which waits for the button to
+    hold still for two frames in a row — seconds a click on a busy machine, the page drawing its scene in
+    software. What a click did is checked on the vehicle anyway."""
+    page.get_by_role("button", name=name, exact=True).dispatch_event("click")
 
 
 def wait_text(page, text: str, timeout_s: float = TIMEOUT_S) -> None:
@@ -126,6 +128,30 @@ def check_follow(page, target, tol_m: float = 0.3) -> None:
         page.get_by_role("checkbox", name="Follow", exact=True).dispatch_event("click")
 
 
+SCENE_SIZE_JS = """px => {
+    const scene = document.querySelector("canvas[data-test-scene]")  // the one shrunk before, or the largest
+        || [...document.querySelectorAll("canvas")].sort((a, b) => b.width * b.height - a.width * a.height)[0];
+    scene.dataset.testScene = "1";
+    for (const box of [scene.parentElement, scene.parentElement.parentElement]) {  // what three.js sizes it by
+        for (const [k, v] of [["width", px[0]], ["height", px[1]], ["flex", "none"]]) {
+            if (px.length) box.style.setProperty(k, v, "important"); else box.style.removeProperty(k);
+        }
+    }
+}"""
+
+
+def shrink_scene(page):
+    """Draws the page's 3D scene (viser's canvas) at 48 × 32 px until restore_scene: drawn by chromium in software
+    WebGL here, at full size it holds the page's main thread, and every Playwright action waits on that thread (a
+    bare evaluate: 0.1-0.7 s at 825 × 525 px, 0.02 s at 48 × 32). The scene still runs (hidden, viser's client
+    would stop taking its messages); only the Follow check looks at it, and it is restored for that."""
+    page.evaluate(SCENE_SIZE_JS, ["48px", "32px"])
+
+
+def restore_scene(page):
+    page.evaluate(SCENE_SIZE_JS, [])
+
+
 def test_the_page_shows_the_vehicle_arms_it_and_takes_it_off(spawn, tmp_path, browser):
     instance, port = free_instance(), free_tcp_port()
     sysid = 1 + instance
@@ -140,6 +166,7 @@ def test_the_page_shows_the_vehicle_arms_it_and_takes_it_off(spawn, tmp_path, br
                                      lambda s: heights.append(schema.decode_json(s.payload.to_bytes())["pos"][2]))
     page = open_page(browser, url)
     wait_text(page, f"vehicle {sysid} · AUTO.LOITER · disarmed")  # the HUD, fed over zenoh
+    shrink_scene(page)  # nothing here looks at the 3D scene until the screenshot
     assert not mav.motors_armed()
 
     click(page, "Arm")
@@ -156,6 +183,7 @@ def test_the_page_shows_the_vehicle_arms_it_and_takes_it_off(spawn, tmp_path, br
         assert time.monotonic() < deadline, (heights[-3:], up.text())
     wait_text(page, "· flying")
     ARTIFACTS.mkdir(exist_ok=True)
+    restore_scene(page)
     page.screenshot(path=str(ARTIFACTS / "gcs-take-off.png"))
     assert (ARTIFACTS / "gcs-take-off.png").stat().st_size > 20_000
     sub.undeclare()
@@ -180,6 +208,7 @@ def test_the_page_survives_a_vehicle_restart_and_warns_of_bad_telemetry(spawn, t
     sim, core = vehicle()
     page = open_page(browser, url)
     wait_text(page, f"vehicle {sysid} · AUTO.LOITER · ARMED")
+    shrink_scene(page)  # nothing here looks at the 3D scene until the screenshot
     # The pilot's view of the hovering vehicle: N, E, U; the horizon level; the 1 kHz samples of the plots'
     # window as a CSV.
     hud_position(page, (0.0, 0.0, 1.5), 0.3)
@@ -216,6 +245,7 @@ def test_the_page_survives_a_vehicle_restart_and_warns_of_bad_telemetry(spawn, t
     session.put(schema.key(sysid, "control/batch"), b"FSCB\x01")
     wait_text(page, "dropped telemetry: 2 malformed, 1 of an unknown schema version")
     wait_text(page, "telemetry ok")  # and the vehicle's own records still come in
+    restore_scene(page)
     page.screenshot(path=str(ARTIFACTS / "gcs-restart.png"))
     session.close()
     page.close()

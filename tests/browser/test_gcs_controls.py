@@ -23,7 +23,9 @@ from test_gcs_browser import (  # noqa: F401 (browser: the fixture)
     hud_position,
     link_in,
     open_page,
+    restore_scene,
     sent,
+    shrink_scene,
     wait_text,
     zenoh_client,
 )
@@ -134,30 +136,6 @@ def set_vector(page, label: str, values, was) -> None:
         for i, (v, old) in enumerate(zip(values, was, strict=True)):
             if v != old:
                 fields.nth(i).fill(f"{v:g}")
-
-
-SCENE_SIZE_JS = """px => {
-    const scene = document.querySelector("canvas[data-test-scene]")  // the one shrunk before, or the largest
-        || [...document.querySelectorAll("canvas")].sort((a, b) => b.width * b.height - a.width * a.height)[0];
-    scene.dataset.testScene = "1";
-    for (const box of [scene.parentElement, scene.parentElement.parentElement]) {  // what three.js sizes it by
-        for (const [k, v] of [["width", px[0]], ["height", px[1]], ["flex", "none"]]) {
-            if (px.length) box.style.setProperty(k, v, "important"); else box.style.removeProperty(k);
-        }
-    }
-}"""
-
-
-def shrink_scene(page):
-    """Draws the page's 3D scene (viser's canvas) at 48 × 32 px until restore_scene: drawn by chromium in software
-    WebGL here, at full size it holds the page's main thread, and every Playwright action waits on that thread (a
-    bare evaluate: 0.1-0.7 s at 825 × 525 px, 0.02 s at 48 × 32). The scene still runs (hidden, viser's client
-    would stop taking its messages); only the Follow check looks at it, and it is restored for that."""
-    page.evaluate(SCENE_SIZE_JS, ["48px", "32px"])
-
-
-def restore_scene(page):
-    page.evaluate(SCENE_SIZE_JS, [])
 
 
 def near(home: Home, item: planfile.MissionItem, n: float, e: float, alt: float) -> bool:
