@@ -15,9 +15,9 @@ What PX4 does, and so this does (docs/mavlink.md, "Logs"):
 - Only names from the list taken by scanning the log directory are ever opened — never a path from the wire — and
   symbolic links are not followed, so no id reaches a file outside the log directory.
 
-The sending is paced by the loop's link budget (flightcore.io.loop.LinkBudget): `service(deadline_ns)` sends
-pieces until the deadline of this service, from a block read ahead (one read per BLOCK bytes), so a download takes
-the links' share of each tick and no more (bench/bench_log_download.py measures it).
+The sending is paced: `service(deadline_ns)` sends at most PIECES_PER_SERVICE pieces, and none past the deadline
+of the loop's link budget (flightcore.io.loop.LinkBudget), from a block read ahead (one read per BLOCK bytes), so a
+download costs the vehicle no overruns beyond its idle rate (bench/bench_log_download.py measures it).
 """
 
 from __future__ import annotations
@@ -37,6 +37,11 @@ BLOCK = 64 * 1024  # read ahead from the file at a time
 SUFFIX = ".ulg"
 MAX_ENTRIES = 0xFFFF  # LOG_ENTRY's id is a uint16
 UNTIMED_PIECES = 16  # a service without a deadline (in-process tests) sends at most this many LOG_DATA
+# At most this many LOG_DATA a service (the face serves every tick while a download goes on), not as many as the
+# link budget holds: filling the budget left the wall-clock loop too little headroom, its overruns going from 16 to
+# 108 a minute (6 a service: 16 → 106); at 3 they stay at the idle rate (bench/bench_log_download.py, a quiet host:
+# 52 idle, 43.5 downloading), and 3 × 90 B a tick is 268 kB/s at --speed 1.
+PIECES_PER_SERVICE = 3
 
 
 _LOG_DATA_HEAD = struct.Struct("<IHB")  # LOG_DATA's ofs, id, count; its 90 data bytes follow
@@ -198,7 +203,10 @@ class LogDownload:
             if count < PIECE or self._remaining == 0:
                 self._sending = False  # PX4: done with this request
             n += 1
-            if perf() >= deadline_ns if deadline_ns is not None else n >= UNTIMED_PIECES:
+            if deadline_ns is None:
+                if n >= UNTIMED_PIECES:
+                    return
+            elif n >= PIECES_PER_SERVICE or perf() >= deadline_ns:
                 return
 
     def _send_entry(self, link) -> None:
