@@ -101,6 +101,7 @@ class LockstepServer:
         self._after_step: list = []  # settings that followed the tick's answer in the stream: applied after its step
         self._listener: socket.socket | None = None
         self._client: socket.socket | None = None
+        self._served: socket.socket | None = None  # the client the loop took on (counted, said, its codec fresh)
         self._client_lock = threading.Lock()
         self._client_ready = threading.Event()
         self._stop = threading.Event()
@@ -158,6 +159,7 @@ class LockstepServer:
             if self._stop.is_set():
                 raise Shutdown
         self.counters.connects += 1
+        self._served = self._client
         self.mav = new_mavlink(1 + self.instance, 51)  # no half frame left by the last core
         self.settings.reset()  # the new core handshakes anew; the world keeps its settings until it sends its own
         self._after_step.clear()  # the last core's: this one sends every setting at once
@@ -294,7 +296,9 @@ class LockstepServer:
         k = v.t_us // v.dt_us
         try:
             while self.max_ticks is None or k < self.max_ticks:
-                sock = self._wait_for_client() if self._client is None else self._client
+                # A client the accept thread took before the loop got here is taken on like any other.
+                sock = self._client if self._client is not None and self._client is self._served \
+                    else self._wait_for_client()
                 anchor, anchor_k = time.perf_counter(), k
                 while self.max_ticks is None or k < self.max_ticks:
                     if self._stopping:  # a tick's boundary: nothing half stepped, half logged or half sent

@@ -434,6 +434,27 @@ def test_bad_input_is_counted_and_ignored(sim):
     assert any("refused a second client" in x for x in sim.out.lines), sim.out.lines
 
 
+def test_a_core_that_connects_before_the_loop_starts_is_taken_on_like_any_other():
+    """The accept thread may take a core before the lockstep loop first looks: it is still counted, said and given
+    a fresh codec and settings handshake (it once went straight to the ticks: `connects` 0 in the summary)."""
+    out = LineSink()
+    inst = free_instance()
+    server = LockstepServer(vehicle(), inst, speed=0.0, stall_timeout_s=60.0, out=out, duration_s=0.002)
+    server.listen()
+    core = FakeCore(sim_port(inst))
+    wait_for(lambda: server._client is not None, IO_S, "the accept thread to take the core")
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    for k in range(2):
+        core.wait_state(k * TICK_US, allowed={(k - 1) * TICK_US} if k else set())
+        core.answer(k * TICK_US, cmd(k))
+    thread.join(IO_S)
+    core.close()
+    assert not thread.is_alive() and server.counters.ticks == 2, out.lines
+    assert server.counters.connects == 1, server.counters.summary()
+    assert any("core connected at t = 0.000 s" in line for line in out.lines), out.lines
+
+
 def test_a_core_that_leaves_and_a_new_one_continue_the_same_tick(sim):
     core = FakeCore(sim.port)
     core.wait_state(0)

@@ -169,8 +169,10 @@ class Commands:
                 return UNSUPPORTED, (f"reposition refused: param2 {flags:g} is not "
                                      "MAV_DO_REPOSITION_FLAGS_CHANGE_MODE (1): a reposition switches to Hold")
             result, reason = self._reposition(p)
-            return UNSUPPORTED, reason or (f"reposition flown in Hold; answered UNSUPPORTED as PX4 answers param2 "
-                                           f"{flags:g} (not MAV_DO_REPOSITION_FLAGS_CHANGE_MODE)")
+            if result != ACCEPTED:  # not flown: why was said (here, or by the commander)
+                return UNSUPPORTED, reason
+            return UNSUPPORTED, (f"reposition flown in Hold; answered UNSUPPORTED as PX4 answers param2 "
+                                 f"{flags:g} (not MAV_DO_REPOSITION_FLAGS_CHANGE_MODE)")
         return self._reposition(p)
 
     def _reposition(self, p: CommandArgs) -> Result:
