@@ -8,17 +8,13 @@ tests/compat/test_compat_mavproxy.py; MAVSDK: tests/compat/test_compat_mavsdk.py
 
 import json
 import lzma
-import os
 import re
-import signal
-import subprocess
-import sys
 import time
 import zlib
 
 from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
 from test_compat_mavproxy import MavProxy
-from test_compat_mavsdk import SCRIPT
+from test_compat_mavsdk import run_scenario
 
 from flightcore.params.store import BY_NAME, PARAMS
 
@@ -47,32 +43,9 @@ async def ftp(drone, instance):
 
 def mavsdk_ftp(tmp_path, instance: int, vehicle, timeout: float = 30) -> dict:
     """The scenario in a subprocess of its own session (mavsdk-grpc can hang at exit): each step it reached."""
-    script = tmp_path / "mavsdk_ftp.py"
-    script.write_text(SCRIPT.replace("async def main(", SCENARIO + "async def main(", 1))
     (tmp_path / "dl").mkdir()
-    p = subprocess.Popen([sys.executable, str(script), "ftp", str(instance)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True,
-                         env={**os.environ, "DOWNLOAD_DIR": str(tmp_path / "dl")})
-    try:
-        out, err = p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
-        out, err = p.communicate()
-    finally:
-        try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    steps = {}
-    for line in out.splitlines():
-        try:
-            record = json.loads(line)
-        except ValueError:
-            continue
-        steps[record.pop("step")] = record
-    report = f"steps:\n{out}\n--- stderr (tail):\n{err[-3000:]}\n--- vehicle:\n{vehicle.text()[-3000:]}"
-    assert "error" not in steps and "done" in steps, report
-    return steps | {"_report": report}
+    return run_scenario(tmp_path, "ftp", instance, vehicle, timeout, SCENARIO,
+                        env={"DOWNLOAD_DIR": str(tmp_path / "dl")})
 
 
 def test_mavproxy_and_mavsdk_fetch_parameters_list_and_get_files_by_ftp(spawn, tmp_path):

@@ -214,13 +214,15 @@ finally:
 '''
 
 
-def run_scenario(tmp_path, scenario: str, instance: int, vehicle, timeout: float) -> dict:
-    """Each step the script reached, by name (values and time since the script started)."""
-    script = tmp_path / "mavsdk_scenario.py"
-    script.write_text(SCRIPT)
+def run_scenario(tmp_path, scenario: str, instance: int, vehicle, timeout: float, code: str = "",
+                 env: dict | None = None) -> dict:
+    """Each step the script reached, by name (values and time since the script started). `code`: the caller's own
+    scenarios, put into the script before its main; `env`: more environment for the script."""
+    script = tmp_path / f"mavsdk_{scenario}.py"
+    script.write_text(SCRIPT.replace("async def main(", code + "\n\nasync def main(", 1) if code else SCRIPT)
     t0 = time.monotonic()
     p = subprocess.Popen([sys.executable, str(script), scenario, str(instance)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+                         stderr=subprocess.PIPE, text=True, start_new_session=True, env={**os.environ, **(env or {})})
     try:
         out, err = p.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:

@@ -5,15 +5,10 @@ MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) and in the air after `action.set_current_sp
 flown at that speed), `action.do_orbit` (COMMAND_INT DO_ORBIT: MAVSDK's telemetry shows PX4's ORBIT as POSCTL, its
 main mode — MAVSDK has no orbit flight mode — and the vehicle circles at the radius, clockwise), and `action.hold`."""
 
-import json
 import math
-import os
-import signal
-import subprocess
-import sys
 
 from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
-from test_compat_mavsdk import SCRIPT
+from test_compat_mavsdk import run_scenario
 
 SCENARIO = r'''
 async def action(drone, instance):
@@ -75,30 +70,7 @@ async def action(drone, instance):
 
 def run(tmp_path, instance: int, vehicle, timeout: float) -> dict:
     """The scenario in a subprocess of its own session (mavsdk-grpc can hang at exit): each step it reached."""
-    script = tmp_path / "mavsdk_action.py"
-    script.write_text(SCRIPT.replace("async def main(", SCENARIO + "async def main(", 1))
-    p = subprocess.Popen([sys.executable, str(script), "action", str(instance)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        out, err = p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
-        out, err = p.communicate()
-    finally:
-        try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    steps = {}
-    for line in out.splitlines():
-        try:
-            record = json.loads(line)
-        except ValueError:
-            continue
-        steps[record.pop("step")] = record
-    report = f"steps:\n{out}\n--- stderr (tail):\n{err[-3000:]}\n--- vehicle:\n{vehicle.text()[-4000:]}"
-    assert "error" not in steps and "done" in steps, report
-    return steps | {"_report": report}
+    return run_scenario(tmp_path, "action", instance, vehicle, timeout, SCENARIO)
 
 
 def test_mavsdk_goto_in_take_off_and_in_the_air_set_current_speed_do_orbit_and_hold(spawn, tmp_path):

@@ -8,13 +8,9 @@ lands (PX4's Descend, AUTO.LAND to MAVSDK); GPS ok recovers (the landing to the 
 tests/closed_loop/test_failure_injection_inprocess.py, on simulated time)."""
 
 import json
-import os
-import signal
-import subprocess
-import sys
 
 from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
-from test_compat_mavsdk import SCRIPT
+from test_compat_mavsdk import run_scenario
 
 SCENARIO = r'''
 from mavsdk_grpc.failure import FailureError, FailureType, FailureUnit
@@ -46,30 +42,7 @@ async def failure(drone, instance):
 
 def run(tmp_path, instance: int, vehicle, timeout: float) -> dict:
     """The scenario in a subprocess of its own session (mavsdk-grpc can hang at exit): each step it reached."""
-    script = tmp_path / "mavsdk_failure.py"
-    script.write_text(SCRIPT.replace("async def main(", SCENARIO + "async def main(", 1))
-    p = subprocess.Popen([sys.executable, str(script), "failure", str(instance)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        out, err = p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
-        out, err = p.communicate()
-    finally:
-        try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    steps = {}
-    for line in out.splitlines():
-        try:
-            record = json.loads(line)
-        except ValueError:
-            continue
-        steps[record.pop("step")] = record
-    report = f"steps:\n{out}\n--- stderr (tail):\n{err[-3000:]}\n--- vehicle:\n{vehicle.text()[-4000:]}"
-    assert "error" not in steps and "done" in steps, report
-    return steps | {"_report": report}
+    return run_scenario(tmp_path, "failure", instance, vehicle, timeout, SCENARIO)
 
 
 def test_mavsdk_failure_inject_unsupported_gps_off_lands_ok(spawn, tmp_path):

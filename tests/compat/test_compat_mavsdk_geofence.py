@@ -4,16 +4,11 @@ of a 50-vertex inclusion polygon and an exclusion circle (timed from the call to
 reading the vehicle's MISSION_ACK), `geofence.download_geofence`, a self-crossing polygon refused with the old
 fence kept, `geofence.clear_geofence`, and `mission_raw.upload_rally_points` / `download_rallypoints`."""
 
-import json
 import math
-import os
-import signal
-import subprocess
-import sys
 import time
 
 from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
-from test_compat_mavsdk import SCRIPT
+from test_compat_mavsdk import run_scenario
 
 SCENARIO = r'''
 async def geofence(drone, instance):
@@ -52,30 +47,7 @@ async def geofence(drone, instance):
 
 def run(tmp_path, instance: int, vehicle, timeout: float) -> dict:
     """The scenario in a subprocess of its own session (mavsdk-grpc can hang at exit): each step it reached."""
-    script = tmp_path / "mavsdk_geofence.py"
-    script.write_text(SCRIPT.replace("async def main(", SCENARIO + "async def main(", 1))
-    p = subprocess.Popen([sys.executable, str(script), "geofence", str(instance)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        out, err = p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
-        out, err = p.communicate()
-    finally:
-        try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    steps = {}
-    for line in out.splitlines():
-        try:
-            record = json.loads(line)
-        except ValueError:
-            continue
-        steps[record.pop("step")] = record
-    report = f"steps:\n{out}\n--- stderr (tail):\n{err[-3000:]}\n--- vehicle:\n{vehicle.text()[-4000:]}"
-    assert "error" not in steps and "done" in steps, report
-    return steps | {"_report": report}
+    return run_scenario(tmp_path, "geofence", instance, vehicle, timeout, SCENARIO)
 
 
 def test_mavsdk_uploads_downloads_and_clears_a_fence_and_rally_points(spawn, tmp_path):

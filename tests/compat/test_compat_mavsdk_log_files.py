@@ -7,16 +7,11 @@ MAVSDK's shell plugin (SERIAL_CONTROL, device SHELL): `shell.receive()` subscrib
 `commander status`, a line longer than one SERIAL_CONTROL (MAVSDK sends its pieces without RESPOND) right after it,
 and `param show SYS_HITL`: each answered whole, ending in pxh's prompt."""
 
-import json
-import os
 import re
-import signal
-import subprocess
-import sys
 import time
 
 from compat_vehicle import CLIENT_PACED_SPEED, start_vehicle
-from test_compat_mavsdk import SCRIPT
+from test_compat_mavsdk import run_scenario
 
 from flightcore.params.store import BY_NAME
 
@@ -77,31 +72,8 @@ async def log_files(drone, instance):
 
 def run(tmp_path, instance: int, vehicle, timeout: float) -> dict:
     """The scenario in a subprocess of its own session (mavsdk-grpc can hang at exit): each step it reached."""
-    script = tmp_path / "mavsdk_log_files.py"
-    script.write_text(SCRIPT.replace("async def main(", SCENARIO + "async def main(", 1))
-    env = {**os.environ, "LOG_DOWNLOAD_DIR": str(tmp_path), "VEHICLE_LOG_DIR": str(tmp_path / "logs")}
-    p = subprocess.Popen([sys.executable, str(script), "log_files", str(instance)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True, env=env)
-    try:
-        out, err = p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
-        out, err = p.communicate()
-    finally:
-        try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    steps = {}
-    for line in out.splitlines():
-        try:
-            record = json.loads(line)
-        except ValueError:
-            continue
-        steps[record.pop("step")] = record
-    report = f"steps:\n{out}\n--- stderr (tail):\n{err[-3000:]}\n--- vehicle:\n{vehicle.text()[-4000:]}"
-    assert "error" not in steps and "done" in steps, report
-    return steps | {"_report": report}
+    return run_scenario(tmp_path, "log_files", instance, vehicle, timeout, SCENARIO,
+                        env={"LOG_DOWNLOAD_DIR": str(tmp_path), "VEHICLE_LOG_DIR": str(tmp_path / "logs")})
 
 
 def test_mavsdk_log_files_lists_downloads_and_erases_the_flights_ulog(spawn, tmp_path):

@@ -93,10 +93,9 @@ async def manual_and_follow(drone, instance):
 '''
 
 
-def test_mavsdk_manual_control_position_altitude_and_follow_me(spawn, tmp_path, monkeypatch):
-    monkeypatch.setattr(harness, "SCRIPT", harness.SCRIPT.replace("async def main(", SCENARIO + "\n\nasync def main("))
+def test_mavsdk_manual_control_position_altitude_and_follow_me(spawn, tmp_path):
     inst, vehicle = start_vehicle(spawn, tmp_path, CLIENT_PACED_SPEED)
-    s = harness.run_scenario(tmp_path, "manual_and_follow", inst, vehicle, timeout=60)
+    s = harness.run_scenario(tmp_path, "manual_and_follow", inst, vehicle, timeout=60, code=SCENARIO)
     report = s["_report"]
     assert abs(s["pitched"]["east"]) < 0.5 and abs(s["pitched"]["down"] + 3.0) < 0.4, report  # pitch is north
     assert s["held"]["moved"] < 0.3, report  # centred sticks hold the position

@@ -49,10 +49,9 @@ async def offboard_frames(drone, instance):
 '''
 
 
-def test_mavsdk_offboard_velocity_body_position_velocity_attitude_and_rates(spawn, tmp_path, monkeypatch):
-    monkeypatch.setattr(harness, "SCRIPT", harness.SCRIPT.replace("async def main(", SCENARIO + "\n\nasync def main("))
+def test_mavsdk_offboard_velocity_body_position_velocity_attitude_and_rates(spawn, tmp_path):
     inst, vehicle = start_vehicle(spawn, tmp_path, CLIENT_PACED_SPEED)
-    s = harness.run_scenario(tmp_path, "offboard_frames", inst, vehicle, timeout=60)
+    s = harness.run_scenario(tmp_path, "offboard_frames", inst, vehicle, timeout=60, code=SCENARIO)
     report = s["_report"]
     v = s["body_velocity"]
     assert abs(v["north"]) < 0.3, report  # forward with the nose east is east

@@ -38,10 +38,9 @@ async def streams(drone, instance):
 '''
 
 
-def test_mavsdk_set_rate_imu_odometry_altitude_actuators_then_their_streams(spawn, tmp_path, monkeypatch):
-    monkeypatch.setattr(harness, "SCRIPT", harness.SCRIPT.replace("async def main(", SCENARIO + "\n\nasync def main("))
+def test_mavsdk_set_rate_imu_odometry_altitude_actuators_then_their_streams(spawn, tmp_path):
     inst, vehicle = start_vehicle(spawn, tmp_path, CLIENT_PACED_SPEED)
-    s = harness.run_scenario(tmp_path, "streams", inst, vehicle, timeout=40)
+    s = harness.run_scenario(tmp_path, "streams", inst, vehicle, timeout=40, code=SCENARIO)
     report = s["_report"]
     imu = s["imu"]
     assert imu["down"] == pytest.approx(-9.81, abs=0.3), report  # on the ground: the reaction, −g along FRD z
