@@ -76,12 +76,7 @@ class Px4PidController:
             vz = o.minimum(o.maximum(vz, -k.mpc_z_vel_max_dn), k.mpc_z_vel_max_up)
 
             # Velocity PID → acceleration setpoint.
-            vel = (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps)
-            if self.prev_vel is None:
-                self.prev_vel = vel
-            for i in range(3):
-                self.dvel[i] = self.dvel[i] + alpha * ((vel[i] - self.prev_vel[i]) / dt - self.dvel[i])
-            self.prev_vel = vel
+            vel = self._velocity_derivative(s, dt, alpha)
             ex, ey, ez = vx - vel[0], vy - vel[1], vz - vel[2]
             iv = self.vel_int
             iv[0] = iv[0] + ex * dt * run
@@ -147,6 +142,16 @@ class Px4PidController:
         uz = k.mc_yawrate_p * e2 + ir[2]
         return Wrench(thrust, ux * self.scale_xy, uy * self.scale_xy, uz * self.scale_z)
 
+    def _velocity_derivative(self, s: MeasuredState, dt: float, alpha):
+        """Steps the low-passed velocity derivative (the D term's measurement, `dvel`) → the velocity (NWU)."""
+        vel = (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps)
+        if self.prev_vel is None:
+            self.prev_vel = vel
+        for i in range(3):
+            self.dvel[i] = self.dvel[i] + alpha * ((vel[i] - self.prev_vel[i]) / dt - self.dvel[i])
+        self.prev_vel = vel
+        return vel
+
     def _attitude_target(self, s: MeasuredState, ref: AttitudeReference, dt: float, run, alpha):
         """→ (thrust, rate setpoint P, Q, R) of an attitude target (scalar: one vehicle)."""
         o, k = self.ops, self.k
@@ -154,13 +159,7 @@ class Px4PidController:
         self.attitude_sp = (roll_sp, pitch_sp, psi)
         cf, sf = math.cos(s.roll_rad), math.sin(s.roll_rad)
         ct, st = math.cos(s.pitch_rad), math.sin(s.pitch_rad)
-        # The velocity derivative filter runs on, so that a return to the position path finds it current.
-        vel = (s.vx_nwu_mps, s.vy_nwu_mps, s.vz_nwu_mps)
-        if self.prev_vel is None:
-            self.prev_vel = vel
-        for i in range(3):
-            self.dvel[i] = self.dvel[i] + alpha * ((vel[i] - self.prev_vel[i]) / dt - self.dvel[i])
-        self.prev_vel = vel
+        self._velocity_derivative(s, dt, alpha)  # runs on, so that a return to the position path finds it current
         if ref.thrust_n is not None:
             thrust = ref.thrust_n
         else:  # the vertical loops alone, as in update (PX4's ALTCTL), with the thrust projected on the body axis
